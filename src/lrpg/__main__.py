@@ -1,0 +1,5 @@
+import sys
+
+from lrpg.cli import main
+
+sys.exit(main())
