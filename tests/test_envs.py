@@ -1,0 +1,51 @@
+import doctest
+
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import VecNormalize
+
+from lrpg import envs
+from lrpg.envs import MINIGRID_ENV_IDS, make_env, make_vec_env
+
+
+def test_doctests() -> None:
+    assert doctest.testmod(envs, raise_on_error=True).attempted > 0
+
+
+@pytest.mark.parametrize("env_id", MINIGRID_ENV_IDS)
+def test_minigrid_observation_is_channel_first_float_symbolic_image(env_id: str) -> None:
+    env = make_env(env_id)
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (3, 7, 7) and obs.dtype == np.float32
+    assert env.observation_space.contains(obs)
+    # the integers of MiniGrid's symbolic encoding, unchanged (not scaled like pixels)
+    raw = env.unwrapped.gen_obs()["image"]
+    np.testing.assert_array_equal(obs, raw.transpose(2, 0, 1).astype(np.float32))
+    assert np.all(obs == np.round(obs)) and obs.max() <= 10
+
+
+def test_lunar_lander_continuous_alias() -> None:
+    env = make_env("LunarLanderContinuous")
+    assert env.action_space.shape == (2,)
+    assert env.observation_space.shape == (8,)
+
+
+def test_vec_env_seeding_is_reproducible_and_normalize_wraps() -> None:
+    a = make_vec_env("MiniGrid-LavaGapS6-v0", n_envs=2, seed=5)
+    b = make_vec_env("MiniGrid-LavaGapS6-v0", n_envs=2, seed=5)
+    np.testing.assert_array_equal(a.reset(), b.reset())
+    assert a.num_envs == 2
+    venv = make_vec_env("MountainCarContinuous-v0", n_envs=1, seed=0, normalize=True)
+    assert isinstance(venv, VecNormalize)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"env_id": "NoSuchEnv-v9"}, "NoSuchEnv-v9"),
+        ({"env_id": "CartPole-v1", "n_envs": 0}, "n_envs"),
+    ],
+)
+def test_bad_input_is_refused(kwargs: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        make_vec_env(**kwargs)
