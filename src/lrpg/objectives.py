@@ -1,0 +1,267 @@
+"""The robustness objectives of LRPG on a batch: K_T (eqs. 6-7) and K_D (Section 6).
+
+Both take a batch of observations ``x`` (what the policy sees, i.e. after ``VecNormalize`` when it
+is used), draw ``y ~ T~(. | x)`` from their kernel (any :class:`lrpg.disturbances.base.Perturbation`)
+and return a :class:`RobustLoss` whose ``loss`` is a scalar to *minimise* with the policy's
+optimiser, in the same backward pass as the RL loss (eq. 8).
+
+``K_T`` (eq. 6) is ``1/2 sum_u (pi(x,u) - pi(y,u))^2``, averaged over the batch. Its gradient is
+taken as in eq. 7, through ``pi(x)`` with ``pi(y)`` held constant (``target="paper"``), or in
+the direction of the authors' released code, through ``pi(y)`` with ``pi(x)`` held constant
+(``target="clean"``: the disturbed policy is pulled towards the clean one). For continuous
+actions there are no probabilities; we use half the squared Euclidean distance between the
+*mean actions* (tanh-squashed for SAC and other squashed policies), which is eq. 6 for the
+deterministic part of the policy and has the same fixed points (state-independent means).
+
+``K_D`` (Section 6, eq. 3) is ``1/2 D(x)^2`` with the noise disadvantage
+``D(x) = V(x) - sum_u pi(y,u) Q(x,u)``. Following ``DESIGN.md`` we write ``V(x)`` as
+``sum_u pi(x,u) Q(x,u)`` (so ``D = 0`` exactly when both policies have the same value under the
+learnt critic) and hold ``Q`` constant: the critic is fitted to returns, never to robustness.
+The gradient flows through ``pi(y)`` only by default (``gradient="disturbed"``): minimising D
+through ``pi(x)`` would lower the clean policy's value towards the disturbed one, i.e. buy
+robustness by forgetting the task, which the lexicographic priority forbids; through ``pi(y)``
+it makes the actions taken on disturbed observations as valuable at ``x`` as the clean ones.
+``"clean"`` and ``"both"`` are there for ablations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.distributions import (
+    BernoulliDistribution,
+    CategoricalDistribution,
+    Distribution,
+    MultiCategoricalDistribution,
+)
+
+from lrpg.disturbances.base import Perturbation
+
+#: ``output_fn(policy, obs) -> tensor (batch, k)``: what K_T compares (probabilities or mean actions).
+OutputFn = Callable[[Any, torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class RobustLoss:
+    """A robust loss on one batch: the scalar to minimise and float diagnostics for the logger."""
+
+    loss: torch.Tensor
+    """Scalar tensor (mean over the batch) carrying the gradient chosen by the objective."""
+    value: float
+    """The objective's value on the batch (same number as ``loss``, detached)."""
+    diagnostics: dict[str, float] = field(default_factory=dict)
+    """Extra numbers, e.g. the mean total-variation distance between pi(x) and pi(y)."""
+
+
+def distribution_output(distribution: Distribution) -> torch.Tensor:
+    """What K_T compares for an SB3 action distribution, shape ``(batch, k)``.
+
+    Discrete, multi-discrete and binary actions: the probabilities (concatenated over the
+    sub-spaces). Continuous actions: the mean action, i.e. ``distribution.mode()``, which is
+    tanh-squashed for squashed distributions.
+    """
+    if isinstance(distribution, CategoricalDistribution | BernoulliDistribution):
+        return distribution.distribution.probs
+    if isinstance(distribution, MultiCategoricalDistribution):
+        return torch.cat([d.probs for d in distribution.distribution], dim=1)
+    return distribution.mode()
+
+
+def policy_output(policy: Any, obs: torch.Tensor) -> torch.Tensor:
+    """Default ``output_fn``: probabilities or mean actions of ``policy`` at ``obs``.
+
+    Works with SB3's actor-critic policies (anything with ``get_distribution``) and with SAC's
+    ``Actor`` (anything with ``get_action_dist_params``; the mean is tanh-squashed as SAC's
+    actions are). Pass your own ``output_fn`` for other policy types.
+    """
+    if hasattr(policy, "get_distribution"):
+        return distribution_output(policy.get_distribution(obs))
+    if hasattr(policy, "get_action_dist_params"):
+        mean_actions, _, _ = policy.get_action_dist_params(obs)
+        return torch.tanh(mean_actions)
+    raise ValueError(
+        f"policy of type {type(policy).__name__} has neither get_distribution nor get_action_dist_params; "
+        "pass output_fn=callable(policy, obs) -> tensor"
+    )
+
+
+def disturb(
+    kernel: Perturbation, obs: torch.Tensor, policy: Any, generator: torch.Generator | None
+) -> torch.Tensor:
+    """Draw ``y ~ kernel(. | obs)`` without gradient; the policy is passed only to attacks."""
+    if not isinstance(obs, torch.Tensor):
+        raise ValueError(
+            f"obs must be a torch.Tensor (dict observations are not supported), got {type(obs).__name__}"
+        )
+    y = kernel(obs, policy=policy if kernel.requires_policy else None, generator=generator)
+    return y.detach()
+
+
+def _paired_outputs(
+    policy: Any, x: torch.Tensor, y: torch.Tensor, output_fn: OutputFn
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Outputs at ``x`` and ``y`` from a single forward pass on the concatenated batch."""
+    out = output_fn(policy, torch.cat([x, y], dim=0))
+    return out[: x.shape[0]], out[x.shape[0] :]
+
+
+def _check_kernel(kernel: Any) -> Perturbation:
+    if not isinstance(kernel, Perturbation):
+        raise ValueError(
+            f"kernel must be a lrpg Perturbation (e.g. UniformNoise(bound)), got {type(kernel).__name__}"
+        )
+    return kernel
+
+
+class KT:
+    """The policy-invariance objective K_T of eq. 6 with the pseudo-gradient of eq. 7.
+
+    :param kernel: the design kernel T~ (e.g. ``UniformNoise(2.0)``).
+    :param target: ``"paper"`` (eq. 7: gradient through pi(x), pi(y) constant) or ``"clean"``
+        (the authors' code: gradient through pi(y), pi(x) constant).
+
+    >>> import torch as th
+    >>> from lrpg.disturbances.base import Perturbation
+    >>> class Shift(Perturbation):
+    ...     def perturb(self, obs, policy=None, generator=None):
+    ...         return obs + 1.0
+    >>> objective = KT(Shift())
+    >>> out_x, out_y = th.tensor([[1.0, 0.0]]), th.tensor([[0.5, 0.5]])
+    >>> objective.distance(out_x, out_y)  # 1/2 * (0.25 + 0.25)
+    tensor([0.2500])
+    """
+
+    requires_q: bool = False
+
+    def __init__(self, kernel: Perturbation, target: Literal["paper", "clean"] = "paper") -> None:
+        if target not in ("paper", "clean"):
+            raise ValueError(f"target must be 'paper' or 'clean', got {target!r}")
+        self.kernel = _check_kernel(kernel)
+        self.target = target
+
+    def __repr__(self) -> str:
+        return f"KT(kernel={self.kernel!r}, target={self.target!r})"
+
+    @staticmethod
+    def distance(out_x: torch.Tensor, out_y: torch.Tensor) -> torch.Tensor:
+        """Per-sample ``1/2 ||out_x - out_y||^2`` (eq. 6's inner sum), shape ``(batch,)``."""
+        return 0.5 * (out_x - out_y).pow(2).sum(dim=-1)
+
+    def loss_from_outputs(self, out_x: torch.Tensor, out_y: torch.Tensor) -> RobustLoss:
+        """K_T from the outputs at ``x`` and ``y``, with the gradient path chosen by ``target``.
+
+        This is the hook for policies whose outputs are computed elsewhere (e.g. SAC's actor).
+        """
+        if self.target == "paper":
+            per_sample = self.distance(out_x, out_y.detach())
+        else:
+            per_sample = self.distance(out_x.detach(), out_y)
+        loss = per_sample.mean()
+        with torch.no_grad():
+            diagnostics = {
+                "mean_abs_diff": (out_x - out_y).abs().sum(dim=-1).mul(0.5).mean().item()
+            }
+        return RobustLoss(loss=loss, value=loss.item(), diagnostics=diagnostics)
+
+    def loss(
+        self,
+        policy: Any,
+        obs: torch.Tensor,
+        generator: torch.Generator | None = None,
+        output_fn: OutputFn | None = None,
+    ) -> RobustLoss:
+        """K_T on a batch: ``mean_x 1/2 sum_u (pi(x,u) - pi(y,u))^2`` with ``y = kernel(x)``.
+
+        :param policy: the SB3 policy (or SAC actor) whose outputs are compared.
+        :param obs: observations ``x`` of shape ``(batch, *obs_shape)``.
+        :param generator: torch generator for the kernel's noise (reproducibility).
+        :param output_fn: ``callable(policy, obs) -> (batch, k)``; defaults to :func:`policy_output`.
+        """
+        y = disturb(self.kernel, obs, policy, generator)
+        out_x, out_y = _paired_outputs(policy, obs, y, output_fn or policy_output)
+        return self.loss_from_outputs(out_x, out_y)
+
+
+class KD:
+    """The noise-disadvantage objective K_D = 1/2 D^2 of Section 6 (needs a Q critic).
+
+    ``D(x) = sum_u (pi(x,u) - pi(y,u)) Q(x,u)`` with Q held constant; see the module docstring
+    for why the gradient flows through ``pi(y)`` by default. Discrete actions only.
+
+    :param kernel: the design kernel T~.
+    :param gradient: which policy output carries the gradient: ``"disturbed"`` (pi(y), default),
+        ``"clean"`` (pi(x)) or ``"both"``.
+    """
+
+    requires_q: bool = True
+
+    def __init__(
+        self, kernel: Perturbation, gradient: Literal["disturbed", "clean", "both"] = "disturbed"
+    ) -> None:
+        if gradient not in ("disturbed", "clean", "both"):
+            raise ValueError(f"gradient must be 'disturbed', 'clean' or 'both', got {gradient!r}")
+        self.kernel = _check_kernel(kernel)
+        self.gradient = gradient
+
+    def __repr__(self) -> str:
+        return f"KD(kernel={self.kernel!r}, gradient={self.gradient!r})"
+
+    @staticmethod
+    def check_action_space(action_space: spaces.Space) -> None:
+        """Raise ``ValueError`` unless the action space is ``Discrete`` (Q(x, .) is a vector)."""
+        if not isinstance(action_space, spaces.Discrete):
+            raise ValueError(
+                f"KD needs a Discrete action space (Q(x, u) for every u), got {action_space}"
+            )
+
+    def disadvantage(
+        self, probs_x: torch.Tensor, probs_y: torch.Tensor, q_values: torch.Tensor
+    ) -> torch.Tensor:
+        """Per-sample ``D = sum_u (pi(x,u) - pi(y,u)) Q(x,u)`` (eq. 3), gradient as configured."""
+        if probs_x.shape != q_values.shape or probs_y.shape != q_values.shape:
+            raise ValueError(
+                f"probs_x {tuple(probs_x.shape)}, probs_y {tuple(probs_y.shape)} and q_values "
+                f"{tuple(q_values.shape)} must have the same (batch, n_actions) shape"
+            )
+        if self.gradient == "disturbed":
+            probs_x = probs_x.detach()
+        elif self.gradient == "clean":
+            probs_y = probs_y.detach()
+        return ((probs_x - probs_y) * q_values.detach()).sum(dim=-1)
+
+    def loss_from_outputs(
+        self, probs_x: torch.Tensor, probs_y: torch.Tensor, q_values: torch.Tensor
+    ) -> RobustLoss:
+        """K_D from the action probabilities at ``x`` and ``y`` and ``Q(x, .)``."""
+        d = self.disadvantage(probs_x, probs_y, q_values)
+        loss = 0.5 * d.pow(2).mean()
+        return RobustLoss(
+            loss=loss,
+            value=loss.item(),
+            diagnostics={"mean_abs_disadvantage": d.abs().mean().item()},
+        )
+
+    def loss(
+        self,
+        policy: Any,
+        obs: torch.Tensor,
+        q_values: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> RobustLoss:
+        """K_D on a batch: ``mean_x 1/2 D(x)^2`` with ``y = kernel(x)``.
+
+        :param policy: the SB3 actor-critic policy (discrete actions).
+        :param obs: observations ``x``.
+        :param q_values: ``Q(x, .)`` of shape ``(batch, n_actions)`` (detached here).
+        :param generator: torch generator for the kernel's noise.
+        """
+        y = disturb(self.kernel, obs, policy, generator)
+        probs_x, probs_y = _paired_outputs(policy, obs, y, policy_output)
+        return self.loss_from_outputs(probs_x, probs_y, q_values)
+
+
+RobustObjective = KT | KD
