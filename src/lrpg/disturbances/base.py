@@ -8,9 +8,12 @@ SA-PPO's regulariser) and around a policy at evaluation.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
 import torch
 
 
@@ -19,7 +22,9 @@ class Perturbation(ABC):
 
     Subclasses implement :meth:`perturb`. It must be batched over the first dimension, return
     a tensor on the same device with the same shape as ``obs``, and be deterministic given a
-    ``torch.Generator``.
+    ``torch.Generator``. Floating observations keep their dtype; integer observations (e.g.
+    MiniGrid's uint8 images) come back as ``float32``, except for :class:`MatrixKernel`, whose
+    states are integers by definition.
     """
 
     #: True when :meth:`perturb` needs the policy (attacks); False for random kernels.
@@ -41,3 +46,58 @@ class Perturbation(ABC):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         return self.perturb(obs, policy=policy, generator=generator)
+
+    def output_space(self, space: gym.Space) -> gym.Space:
+        """The space the disturbed observations live in, given the clean ``space``.
+
+        Used by :class:`~lrpg.disturbances.NoisyObservation` to update ``observation_space``.
+        The default is an unbounded ``float32`` box of the same shape; kernels with bounded
+        support override it with tighter bounds.
+        """
+        if not isinstance(space, gym.spaces.Box):
+            raise ValueError(
+                f"{type(self).__name__} perturbs Box observations, got observation space {space}; "
+                "for dict observations (raw MiniGrid) apply minigrid.wrappers.ImgObsWrapper first"
+            )
+        return gym.spaces.Box(-np.inf, np.inf, shape=space.shape, dtype=np.float32)
+
+
+def check_positive(name: str, value: Any) -> float:
+    """Return ``value`` as a float, or raise ``ValueError`` unless it is finite and > 0."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from None
+    if not math.isfinite(number) or number <= 0.0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return number
+
+
+def check_positive_int(name: str, value: Any) -> int:
+    """Return ``value`` as an int, or raise ``ValueError`` unless it is an integer >= 1."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def float_copy(obs: torch.Tensor) -> torch.Tensor:
+    """Detached copy of ``obs`` in a floating dtype (integer observations become float32)."""
+    if not isinstance(obs, torch.Tensor):
+        raise ValueError(f"obs must be a torch.Tensor, got {type(obs).__name__}")
+    obs = obs.detach()
+    if obs.is_floating_point():
+        return obs.clone()
+    return obs.to(torch.float32)
+
+
+def sample_like(kind: str, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+    """Draw ``torch.rand`` (``kind="uniform"``, U[0, 1)) or ``torch.randn`` (``"normal"``) noise
+    shaped, typed and placed like ``like``.
+
+    The draw happens on the generator's device and is moved afterwards, so a CPU generator
+    gives the same samples whether the observations live on the CPU or a GPU.
+    """
+    device = like.device if generator is None else generator.device
+    draw = torch.rand if kind == "uniform" else torch.randn
+    sample = draw(like.shape, generator=generator, device=device, dtype=like.dtype)
+    return sample.to(like.device)

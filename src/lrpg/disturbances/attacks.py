@@ -1,0 +1,250 @@
+"""Norm-bounded observation attacks: the adversarial kernel T_adv^eps (Appendix C).
+
+Every attack returns a view ``x~`` with ``||x~ - x|| <= eps`` (L2 or Linf, per sample), batched
+over the first dimension:
+
+* :class:`KLAttack` maximises ``KL(pi(. | x) || pi(. | x~))`` -- the paper's T_adv^eps, solved
+  with stochastic gradient Langevin dynamics (SGLD) as in SA-PPO (Zhang et al. 2020), or with
+  plain projected gradient ascent (PGD).
+* :class:`CriticAttack` minimises the critic's value of the perturbed view (SA-PPO's "critic"
+  attack).
+* :class:`RandomAttack` draws ``x~`` uniformly in the ball (SA-PPO's "random" attack).
+
+The gradient attacks never leave gradients in the policy's parameters (they differentiate with
+``torch.autograd.grad`` with respect to a copy of the input only), evaluate the policy in eval
+mode and restore each module's training flag afterwards, and return a detached tensor. Each
+keeps the best iterate per sample, so the result is never worse than its random start.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.policies import BasePolicy
+
+from lrpg.disturbances.base import (
+    Perturbation,
+    check_positive,
+    check_positive_int,
+    float_copy,
+    sample_like,
+)
+from lrpg.disturbances.policy_distributions import (
+    action_distributions,
+    as_policy,
+    detached,
+    kl_between,
+    state_value,
+)
+
+NORMS = ("l2", "linf")
+METHODS = ("sgld", "pgd")
+
+
+def _flat_norm(t: torch.Tensor, norm: str) -> torch.Tensor:
+    """Per-sample norm of ``t`` (shape ``(n, ...)``), shaped ``(n, 1, ..., 1)`` for broadcasting."""
+    flat = t.reshape(t.shape[0], -1)
+    value = flat.norm(dim=1) if norm == "l2" else flat.abs().amax(dim=1)
+    return value.reshape((-1,) + (1,) * (t.dim() - 1))
+
+
+class _BallAttack(Perturbation):
+    """Shared part of the attacks: the ball ``{x~ : ||x~ - x||_norm <= eps}``."""
+
+    def __init__(self, eps: float, norm: str = "l2") -> None:
+        self.eps = check_positive("eps", eps)
+        if norm not in NORMS:
+            raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
+        self.norm = norm
+
+    def project(self, delta: torch.Tensor) -> torch.Tensor:
+        """Project each sample of ``delta`` onto the ball of radius ``eps``."""
+        if self.norm == "linf":
+            return delta.clamp(-self.eps, self.eps)
+        scale = (self.eps / _flat_norm(delta, "l2").clamp_min(1e-30)).clamp(max=1.0)
+        return delta * scale
+
+    def random_delta(self, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        """A draw uniform in the ball, per sample (L2: Gaussian direction, radius eps*U^(1/d))."""
+        if self.norm == "linf":
+            return (2.0 * sample_like("uniform", like, generator) - 1.0) * self.eps
+        direction = sample_like("normal", like, generator)
+        direction = direction / _flat_norm(direction, "l2").clamp_min(1e-30)
+        dim = like[0].numel()
+        u = sample_like(
+            "uniform", like.new_empty((like.shape[0],) + (1,) * (like.dim() - 1)), generator
+        )
+        return direction * self.eps * u.pow(1.0 / dim)
+
+    def output_space(self, space: gym.Space) -> gym.Space:
+        """The clean bounds widened by ``eps`` (both norms bound every coordinate by eps)."""
+        base = super().output_space(space)
+        assert isinstance(space, gym.spaces.Box)
+        low = (space.low.astype(np.float64) - self.eps).astype(np.float32)
+        high = (space.high.astype(np.float64) + self.eps).astype(np.float32)
+        return gym.spaces.Box(low, high, shape=base.shape, dtype=np.float32)
+
+
+class RandomAttack(_BallAttack):
+    """``x~`` uniform in the ball ``||x~ - x|| <= eps`` (SA-PPO's random attack).
+
+    :param eps: radius of the ball.
+    :param norm: ``"l2"`` or ``"linf"``.
+    """
+
+    def perturb(
+        self,
+        obs: torch.Tensor,
+        policy: Any | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Return ``obs + delta`` with ``delta`` uniform in the ball."""
+        x = float_copy(obs)
+        return x + self.random_delta(x, generator)
+
+    def __repr__(self) -> str:
+        return f"RandomAttack(eps={self.eps:g}, norm={self.norm!r})"
+
+
+class _GradientAttack(_BallAttack):
+    """Projected (Langevin) gradient ascent of a per-sample objective over the ball."""
+
+    requires_policy = True
+
+    def __init__(
+        self,
+        eps: float,
+        norm: str = "l2",
+        steps: int = 10,
+        method: str = "sgld",
+        step_size: float | None = None,
+        noise: float = 0.1,
+    ) -> None:
+        super().__init__(eps, norm)
+        self.steps = check_positive_int("steps", steps)
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        self.method = method
+        self.step_size = (
+            2.5 * self.eps / self.steps
+            if step_size is None
+            else check_positive("step_size", step_size)
+        )
+        self.noise = check_positive("noise", noise)
+
+    def _objective(self, policy: Any, x: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        raise NotImplementedError
+
+    def _direction(self, grad: torch.Tensor) -> torch.Tensor:
+        """Steepest-ascent direction of unit norm: sign for Linf, normalised gradient for L2."""
+        if self.norm == "linf":
+            return grad.sign()
+        return grad / _flat_norm(grad, "l2").clamp_min(1e-30)
+
+    def perturb(
+        self,
+        obs: torch.Tensor,
+        policy: Any | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Return the best view found in the ball (detached, same device as ``obs``)."""
+        policy = as_policy(policy)
+        if isinstance(policy, BasePolicy) and not isinstance(
+            policy.observation_space, gym.spaces.Box
+        ):
+            raise ValueError(
+                f"{type(self).__name__} needs a Box observation space to differentiate through, "
+                f"got {policy.observation_space}"
+            )
+        x = float_copy(obs)
+        modules = list(policy.modules()) if isinstance(policy, torch.nn.Module) else []
+        modes = [m.training for m in modules]
+        for m in modules:
+            m.training = False
+        try:
+            with torch.no_grad():
+                objective = self._objective(policy, x)
+            return self._ascend(x, objective, generator)
+        finally:
+            for m, mode in zip(modules, modes, strict=True):
+                m.training = mode
+
+    def _ascend(
+        self,
+        x: torch.Tensor,
+        objective: Callable[[torch.Tensor], torch.Tensor],
+        generator: torch.Generator | None,
+    ) -> torch.Tensor:
+        delta = self.random_delta(x, generator)
+        best_delta = delta.clone()
+        best_value = torch.full((x.shape[0],), -torch.inf, dtype=x.dtype, device=x.device)
+        shape = (-1,) + (1,) * (x.dim() - 1)
+        for i in range(self.steps + 1):
+            with torch.enable_grad():
+                view = (x + delta).requires_grad_(True)
+                value = objective(view)
+                grad = torch.autograd.grad(value.sum(), view)[0] if i < self.steps else None
+            value = value.detach()
+            improved = value > best_value
+            best_value = torch.where(improved, value, best_value)
+            best_delta = torch.where(improved.reshape(shape), delta, best_delta)
+            if grad is None:
+                break
+            if self.method == "sgld":
+                rms = _flat_norm(grad, "l2") / grad[0].numel() ** 0.5
+                grad = grad / rms.clamp_min(1e-30)
+                grad = grad + self.noise / (i + 2) * sample_like("normal", grad, generator)
+            delta = self.project(delta + self.step_size * self._direction(grad))
+        return (x + best_delta).detach()
+
+    def _repr_args(self) -> str:
+        return (
+            f"eps={self.eps:g}, norm={self.norm!r}, steps={self.steps}, "
+            f"method={self.method!r}, step_size={self.step_size:g}"
+        )
+
+
+class KLAttack(_GradientAttack):
+    """Maximise ``KL(pi(. | x) || pi(. | x~))`` over ``||x~ - x|| <= eps`` (T_adv^eps, App. C).
+
+    The solver starts from a uniform draw in the ball and takes ``steps`` steps of size
+    ``step_size`` along the unit-norm ascent direction (sign of the gradient for Linf, the
+    normalised gradient for L2), projecting back onto the ball after each step. With
+    ``method="sgld"`` Gaussian noise of std ``sqrt(2 * step_size * temperature) / (i + 2)`` is
+    added to the gradient at step ``i``, as in SA-PPO's ``get_state_kl_bound_sgld`` (temperature
+    1e-5 there too); it moves the iterate where the gradient vanishes. ``method="pgd"`` omits
+    it. The best iterate per sample is returned.
+
+    :param eps: radius of the ball (the paper uses 0.5, 1 and 2, L2).
+    :param norm: ``"l2"`` (the paper) or ``"linf"`` (the authors' code).
+    :param steps: gradient steps (10 as in SA-PPO).
+    :param method: ``"sgld"`` or ``"pgd"``.
+    :param step_size: defaults to ``2.5 * eps / steps`` (the usual PGD choice, Madry et al. 2018).
+    :param temperature: SGLD noise temperature.
+    """
+
+    def _objective(self, policy: Any, x: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        reference = detached(action_distributions(policy, x))
+        return lambda view: kl_between(reference, action_distributions(policy, view))
+
+    def __repr__(self) -> str:
+        return f"KLAttack({self._repr_args()})"
+
+
+class CriticAttack(_GradientAttack):
+    """Minimise the critic's value of the perturbed view over ``||x~ - x|| <= eps``.
+
+    SA-PPO's critic attack: ``V(x~)`` for actor-critic policies; for SAC, ``min_i Q_i(x, mu(x~))``
+    (see :func:`~lrpg.disturbances.policy_distributions.state_value`). Same solver and
+    arguments as :class:`KLAttack`.
+    """
+
+    def _objective(self, policy: Any, x: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        return lambda view: -state_value(policy, view, x)
+
+    def __repr__(self) -> str:
+        return f"CriticAttack({self._repr_args()})"

@@ -1,0 +1,12 @@
+"""Roll-outs under a disturbance and paired estimates of the robustness regret rho."""
+
+from lrpg.evaluation.regret import RegretEstimate, paired_t_interval, robustness_regret_estimate
+from lrpg.evaluation.rollout import EvaluationResult, evaluate
+
+__all__ = [
+    "evaluate",
+    "EvaluationResult",
+    "robustness_regret_estimate",
+    "RegretEstimate",
+    "paired_t_interval",
+]

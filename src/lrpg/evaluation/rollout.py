@@ -1,0 +1,283 @@
+"""Vectorised roll-outs of an SB3 model under an observation disturbance.
+
+``evaluate(model, env, perturbation)`` is SB3's ``evaluate_policy`` with three additions the
+paper's protocol needs (Section 6, Appendix C):
+
+* the policy's input is disturbed -- ``x~ = perturbation(x)`` -- in the space the policy sees,
+  i.e. after every VecEnv wrapper, including VecNormalize (whose statistics are frozen and whose
+  reward scaling is switched off for the evaluation, so returns are in the task's units);
+* episode ``i`` is always reset with seed ``seed + i``, whichever env slot runs it, so every
+  agent and every condition sees the same episodes (common random numbers);
+* the disturbance's random stream is re-seeded per batch of episodes, so for a fixed ``seed`` and
+  number of envs every agent sees the same noise at the same step of the same episode.
+
+Episodes run in waves of ``n_envs``: all slots are reset together with consecutive seeds, and a
+wave ends when its last episode does (a slot that finishes early keeps stepping, ignored, since a
+VecEnv cannot step a subset of its envs). ``n_envs=1`` is the one-episode-at-a-time loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, unwrap_vec_normalize
+from tqdm.auto import tqdm
+
+from lrpg.disturbances.base import Perturbation, check_positive_int
+
+#: What ``evaluate`` accepts as an environment.
+EnvLike = VecEnv | gym.Env | Callable[[], gym.Env | VecEnv]
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Per-episode outcome of :func:`evaluate`.
+
+    :param returns: undiscounted return of episode ``i`` (float64, shape ``(n_episodes,)``).
+    :param lengths: number of steps of episode ``i`` (int64).
+    :param seeds: reset seed of episode ``i`` (``seed + i``).
+    :param perturbation: ``repr`` of the disturbance, ``"clean"`` without one.
+    :param deterministic: whether actions were the policy's mode.
+    """
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    seeds: np.ndarray
+    perturbation: str = "clean"
+    deterministic: bool = True
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_episodes(self) -> int:
+        """Number of episodes."""
+        return int(self.returns.shape[0])
+
+    @property
+    def mean(self) -> float:
+        """Mean return."""
+        return float(np.mean(self.returns))
+
+    @property
+    def std(self) -> float:
+        """Standard deviation of the returns (``ddof=0``, as SB3's ``evaluate_policy``)."""
+        return float(np.std(self.returns))
+
+    @property
+    def mean_length(self) -> float:
+        """Mean episode length."""
+        return float(np.mean(self.lengths))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary with the per-episode lists."""
+        return {
+            "perturbation": self.perturbation,
+            "deterministic": self.deterministic,
+            "n_episodes": self.n_episodes,
+            "mean": self.mean,
+            "std": self.std,
+            "mean_length": self.mean_length,
+            "returns": self.returns.tolist(),
+            "lengths": self.lengths.tolist(),
+            "seeds": self.seeds.tolist(),
+            **self.info,
+        }
+
+
+def _as_vec_env(env: EnvLike, n_envs: int | None, n_episodes: int) -> tuple[VecEnv, bool]:
+    """Return ``(vec_env, created)``; ``created`` envs are closed by the caller."""
+    if isinstance(env, VecEnv):
+        if n_envs is not None and n_envs != env.num_envs:
+            raise ValueError(f"n_envs={n_envs} but the VecEnv has {env.num_envs} envs")
+        return env, False
+    if isinstance(env, gym.Env):
+        if n_envs not in (None, 1):
+            raise ValueError(f"n_envs={n_envs} needs an env factory, got a single gym.Env")
+        return DummyVecEnv([lambda: env]), False
+    if not callable(env):
+        raise ValueError(
+            f"env must be a VecEnv, a gym.Env or a callable returning one, got {type(env).__name__}"
+        )
+    first = env()
+    if isinstance(first, VecEnv):
+        if n_envs is not None and n_envs != first.num_envs:
+            raise ValueError(f"n_envs={n_envs} but the factory's VecEnv has {first.num_envs} envs")
+        return first, True
+    count = min(n_episodes, 16) if n_envs is None else check_positive_int("n_envs", n_envs)
+    made = [first] + [env() for _ in range(count - 1)]
+    return DummyVecEnv([(lambda e=e: e) for e in made]), True
+
+
+@contextlib.contextmanager
+def _frozen_normalization(venv: VecEnv) -> Iterator[None]:
+    """Freeze VecNormalize statistics and switch reward scaling off; restore afterwards."""
+    normalizer = unwrap_vec_normalize(venv)
+    if normalizer is None:
+        yield
+        return
+    saved = (normalizer.training, normalizer.norm_reward)
+    normalizer.training, normalizer.norm_reward = False, False
+    try:
+        yield
+    finally:
+        normalizer.training, normalizer.norm_reward = saved
+
+
+def _check_finite(obs: Any, what: str) -> None:
+    values = obs.values() if isinstance(obs, dict) else (obs,)
+    for value in values:
+        array = value.detach().cpu().numpy() if isinstance(value, torch.Tensor) else value
+        array = np.asarray(array)
+        if np.issubdtype(array.dtype, np.floating) and np.isnan(array).any():
+            raise ValueError(f"{what} contains NaN; evaluation refuses to act on it")
+
+
+def _wave_seed(seed: int, first_episode: int) -> int:
+    """Seed of the disturbance stream of the wave starting at ``first_episode``."""
+    return int(np.random.SeedSequence([seed, first_episode]).generate_state(1, np.uint64)[0] >> 1)
+
+
+class _Disturber:
+    """Applies a perturbation to a VecEnv observation batch in the policy's tensor space."""
+
+    def __init__(self, model: Any, perturbation: Perturbation | None) -> None:
+        if perturbation is not None and not isinstance(perturbation, Perturbation):
+            raise ValueError(
+                f"perturbation must be a lrpg Perturbation or None, got {type(perturbation).__name__}"
+            )
+        self.perturbation = perturbation
+        self.policy = getattr(model, "policy", None)
+        if perturbation is not None and perturbation.requires_policy and self.policy is None:
+            raise ValueError(f"{perturbation!r} needs model.policy, which the model lacks")
+        self.device = getattr(model, "device", torch.device("cpu"))
+        self.generator = torch.Generator()
+
+    def __call__(self, obs: Any) -> Any:
+        if self.perturbation is None:
+            return obs
+        if isinstance(obs, dict):
+            raise ValueError("perturbations need array observations, got a dict observation")
+        x = torch.as_tensor(obs, device=self.device)
+        policy = self.policy if self.perturbation.requires_policy else None
+        y = self.perturbation.perturb(x, policy=policy, generator=self.generator)
+        _check_finite(y, f"the observation disturbed by {self.perturbation!r}")
+        return y.cpu().numpy()
+
+
+def evaluate(
+    model: Any,
+    env: EnvLike,
+    perturbation: Perturbation | None = None,
+    n_episodes: int = 50,
+    seed: int = 0,
+    *,
+    deterministic: bool = True,
+    n_envs: int | None = None,
+    perturbation_seed: int | None = None,
+    progress_bar: bool = False,
+) -> EvaluationResult:
+    """Run ``n_episodes`` episodes of ``model`` with its input disturbed by ``perturbation``.
+
+    :param model: an SB3 model (PPO, A2C, SAC and subclasses) or any object with SB3's
+        ``predict(obs, state, episode_start, deterministic)``; attacks also need ``.policy``.
+    :param env: a VecEnv (its VecNormalize, if any, is used frozen), a ``gym.Env``, or a
+        factory returning either; factories are called ``n_envs`` times and the envs closed.
+    :param perturbation: the disturbance (``None``: clean evaluation).
+    :param n_episodes: number of episodes.
+    :param seed: episode ``i`` is reset with seed ``seed + i``.
+    :param deterministic: use the policy's mode (SB3's default for evaluation). With
+        ``False`` the action sampling is seeded per wave too, without touching torch's global
+        random state.
+    :param n_envs: number of parallel envs when ``env`` is a factory (default
+        ``min(n_episodes, 16)``).
+    :param perturbation_seed: seed of the disturbance's stream (default ``seed``).
+    :param progress_bar: show a tqdm bar over episodes.
+    :raises ValueError: on bad arguments and on observations containing NaN.
+    """
+    n_episodes = check_positive_int("n_episodes", n_episodes)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    disturb = _Disturber(model, perturbation)
+    noise_seed = int(seed if perturbation_seed is None else perturbation_seed)
+    venv, created = _as_vec_env(env, n_envs, n_episodes)
+    returns = np.zeros(n_episodes, dtype=np.float64)
+    lengths = np.zeros(n_episodes, dtype=np.int64)
+    try:
+        with (
+            _frozen_normalization(venv),
+            tqdm(
+                total=n_episodes,
+                disable=not progress_bar,
+                desc=f"evaluate {disturb_name(perturbation)}",
+            ) as bar,
+        ):
+            for first in range(0, n_episodes, venv.num_envs):
+                count = min(venv.num_envs, n_episodes - first)
+                wave_seed = _wave_seed(noise_seed, first)
+                disturb.generator.manual_seed(wave_seed)
+                with _seeded_sampling(disturb.device, wave_seed, enabled=not deterministic):
+                    r, n = _run_wave(model, venv, disturb, seed + first, count, deterministic)
+                returns[first : first + count], lengths[first : first + count] = r, n
+                bar.update(count)
+    finally:
+        if created:
+            venv.close()
+    return EvaluationResult(
+        returns=returns,
+        lengths=lengths,
+        seeds=np.arange(seed, seed + n_episodes, dtype=np.int64),
+        perturbation=disturb_name(perturbation),
+        deterministic=deterministic,
+    )
+
+
+def disturb_name(perturbation: Perturbation | None) -> str:
+    """The label of a condition in results: the perturbation's repr, ``"clean"`` for None."""
+    return "clean" if perturbation is None else repr(perturbation)
+
+
+@contextlib.contextmanager
+def _seeded_sampling(device: Any, seed: int, enabled: bool) -> Iterator[None]:
+    """Seed torch's global stream for stochastic action sampling, restoring it afterwards."""
+    if not enabled:
+        yield
+        return
+    device = torch.device(device)
+    devices = [device] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(seed)
+        yield
+
+
+def _run_wave(
+    model: Any,
+    venv: VecEnv,
+    disturb: _Disturber,
+    first_seed: int,
+    count: int,
+    deterministic: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run episodes ``first_seed .. first_seed + count - 1`` in slots ``0 .. count - 1``."""
+    venv.seed(first_seed)
+    obs = venv.reset()
+    active = np.arange(venv.num_envs) < count
+    returns = np.zeros(venv.num_envs, dtype=np.float64)
+    lengths = np.zeros(venv.num_envs, dtype=np.int64)
+    states = None
+    episode_start = np.ones(venv.num_envs, dtype=bool)
+    while active.any():
+        _check_finite(obs, f"an observation of the episodes seeded from {first_seed}")
+        actions, states = model.predict(
+            disturb(obs), state=states, episode_start=episode_start, deterministic=deterministic
+        )
+        obs, rewards, dones, _ = venv.step(actions)
+        returns[active] += rewards[active]
+        lengths[active] += 1
+        active &= ~dones
+        episode_start = dones
+    return returns[:count], lengths[:count]
