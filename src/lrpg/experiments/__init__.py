@@ -1,0 +1,11 @@
+"""The paper's experiments: configs, runs, sweeps, the evaluation protocol and the report.
+
+* :mod:`~lrpg.experiments.config` -- Tables 3 and 6 and the continuous-control tables
+  (``configs/*.yaml``), presets ``paper``/``quick``, overrides, strict validation.
+* :mod:`~lrpg.experiments.methods` -- method names -> algorithm classes and robustness settings.
+* :mod:`~lrpg.experiments.rundir` -- atomic run directories with completion markers.
+* :mod:`~lrpg.experiments.train` -- one run: build, train, save, evaluate.
+* :mod:`~lrpg.experiments.protocol` -- the evaluation protocol of Section 6 / Appendix C.
+* :mod:`~lrpg.experiments.runner` -- sweeps on a local process pool or Ray, resumable.
+* :mod:`~lrpg.experiments.report` -- the paper's tables (Markdown, LaTeX, CSV) and plots.
+"""

@@ -1,0 +1,158 @@
+"""``lrpg train``, ``lrpg sweep``, ``lrpg evaluate`` and ``lrpg report``: argument parsing only.
+
+Every subcommand turns its arguments into a call of :mod:`~lrpg.experiments.runner`,
+:mod:`~lrpg.experiments.train` or :mod:`~lrpg.experiments.report`; configuration errors are
+printed as one line (``error: ...``) with exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from typing import Any
+
+
+def _seeds(text: str) -> list[int]:
+    """``0-2`` -> [0, 1, 2]; ``0,3,7`` -> [0, 3, 7]."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            low, high = part.split("-", 1)
+            seeds.extend(range(int(low), int(high) + 1))
+        elif part:
+            seeds.append(int(part))
+    return seeds
+
+
+def _names(text: str) -> list[str]:
+    return [name for name in text.split(",") if name]
+
+
+def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    def wrapped(args: argparse.Namespace) -> int:
+        try:
+            return func(args)
+        except ValueError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+
+    return wrapped
+
+
+def _add_config_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", default="quick", help="paper or quick (default: quick)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="[ALGO:]KEY=VALUE",
+        help="override a hyperparameter (n_timesteps=2048, ppo:n_epochs=4, "
+        "policy_kwargs.net_arch=[32,32]) or protocol.KEY / noise.KEY / method_options.KEY",
+    )
+
+
+def _train(args: argparse.Namespace) -> int:
+    from lrpg.experiments.config import resolve_run_config
+    from lrpg.experiments.runner import run_name
+    from lrpg.experiments.train import execute_run
+
+    config = resolve_run_config(args.method, args.env, args.seed, args.preset, args.overrides)
+    path = args.run_dir or f"runs/{run_name(args.method, args.env, args.seed)}"
+    result = execute_run(config, path, progress=not args.no_progress)
+    print(f"{result['status']}: {result['run']}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from lrpg.experiments.runner import SweepSpec, run_sweep
+
+    spec = SweepSpec(
+        preset=args.preset,
+        methods=_names(args.methods) if args.methods else [],
+        envs=_names(args.envs) if args.envs else [],
+        seeds=_seeds(args.seeds) if args.seeds else [],
+        overrides=args.overrides,
+    )
+    results = run_sweep(
+        args.out,
+        spec,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        allow_changes=args.allow_changes,
+        progress=not args.no_progress,
+    )
+    counts: dict[str, int] = {}
+    for result in results:
+        counts[result["status"]] = counts.get(result["status"], 0) + 1
+    print(", ".join(f"{n} {status}" for status, n in sorted(counts.items())) + f" ({args.out})")
+    return 1 if counts.get("failed") else 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from lrpg.experiments.rundir import RunDir
+    from lrpg.experiments.train import execute_run
+
+    run = RunDir(args.run_dir)
+    if run.state not in ("trained", "done"):
+        raise ValueError(f"{args.run_dir!r} holds no trained model (state: {run.state})")
+    result = execute_run(run.read_config(), run.path, progress=not args.no_progress)
+    print(f"{result['status']}: {result['run']}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from lrpg.experiments.report import build_report
+
+    report = build_report(args.dirs, out=args.out, reps=args.reps, plots=not args.no_plots)
+    print(report["markdown"])
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the experiment subcommands to the ``lrpg`` parser."""
+    train = subparsers.add_parser("train", help="train and evaluate one run")
+    train.add_argument("--method", required=True, help="e.g. ppo, lr_ppo_ku, sa_ppo_k1, lr_a2c_kd")
+    train.add_argument("--env", required=True, help="e.g. MiniGrid-LavaGapS6-v0")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--run-dir", default=None, help="default: runs/<env>__<method>__s<seed>")
+    train.add_argument("--no-progress", action="store_true")
+    _add_config_args(train)
+    train.set_defaults(func=_guard(_train))
+
+    sweep = subparsers.add_parser("sweep", help="methods x environments x seeds, resumable")
+    sweep.add_argument("--out", required=True, help="sweep directory (resumed when it exists)")
+    sweep.add_argument(
+        "--methods", help="comma-separated (default: the preset's); sa_ppo = all kappas"
+    )
+    sweep.add_argument("--envs", help="comma-separated environment ids (default: the preset's)")
+    sweep.add_argument("--seeds", help="e.g. 0-9 or 0,1,2 (default: the preset's)")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local")
+    sweep.add_argument(
+        "--workers", type=int, default=None, help="parallel runs (default: CPU cores)"
+    )
+    sweep.add_argument("--address", default=None, help="Ray cluster address (ray backend)")
+    sweep.add_argument(
+        "--allow-changes",
+        action="store_true",
+        help="reuse a sweep directory whose config differs (changed runs are moved aside, not lost)",
+    )
+    sweep.add_argument("--no-progress", action="store_true")
+    _add_config_args(sweep)
+    sweep.set_defaults(func=_guard(_sweep))
+
+    evaluate = subparsers.add_parser(
+        "evaluate", help="run the evaluation protocol on a trained run"
+    )
+    evaluate.add_argument("run_dir")
+    evaluate.add_argument("--no-progress", action="store_true")
+    evaluate.set_defaults(func=_guard(_evaluate))
+
+    report = subparsers.add_parser("report", help="tables and plots from sweep directories")
+    report.add_argument("dirs", nargs="+", help="sweep (or run) directories")
+    report.add_argument("--out", default=None, help="default: <first dir>/report")
+    report.add_argument("--reps", type=int, default=2000, help="bootstrap replications")
+    report.add_argument("--no-plots", action="store_true")
+    report.set_defaults(func=_guard(_report))

@@ -1,0 +1,385 @@
+"""Experiment configuration: the paper's tables, presets, overrides and strict validation.
+
+A *run config* is a plain, YAML-serialisable dict that fully describes one run::
+
+    {"method": "lr_ppo_ku", "algo": "ppo", "env_id": "MiniGrid-LavaGapS6-v0", "seed": 0,
+     "preset": "quick", "hyperparams": {...}, "method_options": {...}, "noise": {...},
+     "protocol": {...}}
+
+``hyperparams`` starts from the per-environment entry of ``configs/<algo>.yaml`` (the paper's
+Tables 3 and 6 and the continuous-control tables, exactly), then the preset's overrides
+(``configs/presets.yaml``), then the user's ``--set`` overrides. Every key and type is checked:
+an unknown key, a wrong type or an unknown environment or method is refused with a message that
+names it, before anything is written to disk.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable, Mapping, Sequence
+from functools import cache
+from importlib import resources
+from typing import Any
+
+import yaml
+
+from lrpg.experiments.methods import ALGO_FAMILIES, get_method, known_method_names
+from lrpg.experiments.protocol import (
+    DEFAULT_PROTOCOL,
+    PROTOCOL_TYPES,
+    paper_conditions,
+    validate_conditions,
+)
+
+#: the sections of a run config a ``--set`` override may target (bare keys mean hyperparams)
+OVERRIDE_SECTIONS: tuple[str, ...] = ("hyperparams", "protocol", "noise", "method_options")
+
+_NUMBER = (int, float)
+_OPT_NUMBER = (int, float, type(None))
+
+#: hyperparameters accepted for every family: name -> accepted types
+_COMMON_TYPES: dict[str, tuple[type, ...]] = {
+    "policy": (str,),
+    "n_envs": (int,),
+    "n_timesteps": (int,),
+    "normalize": (bool, dict),
+    "policy_kwargs": (dict,),
+    "learning_rate": _NUMBER,
+    "gamma": _NUMBER,
+    "use_sde": (bool,),
+    "sde_sample_freq": (int,),
+    "stats_window_size": (int,),
+    "device": (str,),
+}
+
+#: per-family hyperparameters (SB3 constructor arguments): name -> accepted types
+HYPERPARAM_TYPES: dict[str, dict[str, tuple[type, ...]]] = {
+    "ppo": {
+        **_COMMON_TYPES,
+        "n_steps": (int,),
+        "batch_size": (int,),
+        "n_epochs": (int,),
+        "gae_lambda": _NUMBER,
+        "clip_range": _NUMBER,
+        "clip_range_vf": _OPT_NUMBER,
+        "normalize_advantage": (bool,),
+        "ent_coef": _NUMBER,
+        "vf_coef": _NUMBER,
+        "max_grad_norm": _NUMBER,
+        "target_kl": _OPT_NUMBER,
+    },
+    "a2c": {
+        **_COMMON_TYPES,
+        "n_steps": (int,),
+        "gae_lambda": _NUMBER,
+        "ent_coef": _NUMBER,
+        "vf_coef": _NUMBER,
+        "max_grad_norm": _NUMBER,
+        "rms_prop_eps": _NUMBER,
+        "use_rms_prop": (bool,),
+        "normalize_advantage": (bool,),
+    },
+    "sac": {
+        **_COMMON_TYPES,
+        "buffer_size": (int,),
+        "learning_starts": (int,),
+        "batch_size": (int,),
+        "tau": _NUMBER,
+        "train_freq": (int, list),
+        "gradient_steps": (int,),
+        "ent_coef": (str, int, float),
+        "target_update_interval": (int,),
+        "target_entropy": (str, int, float),
+    },
+}
+
+#: keys of ``hyperparams.policy_kwargs``: name -> accepted types
+POLICY_KWARGS_TYPES: dict[str, tuple[type, ...]] = {
+    "net_arch": (list, dict),
+    "activation_fn": (str,),
+    "features_extractor_class": (str,),
+    "features_extractor_kwargs": (dict,),
+    "optimizer_class": (str,),
+    "optimizer_kwargs": (dict,),
+    "ortho_init": (bool,),
+    "log_std_init": _NUMBER,
+    "share_features_extractor": (bool,),
+    "n_critics": (int,),
+}
+
+#: keys of the ``noise`` section (the design/evaluation kernels' sizes, Appendix C)
+NOISE_TYPES: dict[str, tuple[type, ...]] = {
+    "uniform_bound": _NUMBER,
+    "gaussian_std": _NUMBER,
+}
+
+#: keys of a preset in ``configs/presets.yaml``
+PRESET_TYPES: dict[str, tuple[type, ...]] = {
+    "description": (str,),
+    "methods": (list,),
+    "envs": (list,),
+    "seeds": (list,),
+    "sa_ppo_kappas": (list,),
+    "protocol": (dict,),
+    "hyperparams": (dict,),
+    "method_options": (dict,),
+}
+
+
+# ----------------------------------------------------------------------------------------------
+# loading
+# ----------------------------------------------------------------------------------------------
+@cache
+def _load_yaml_resource(name: str) -> dict[str, Any]:
+    text = resources.files("lrpg.experiments").joinpath("configs", name).read_text()
+    data = yaml.safe_load(text)
+    if not isinstance(data, dict):
+        raise ValueError(f"configs/{name} must hold a mapping, got {type(data).__name__}")
+    return data
+
+
+def algo_table(algo: str) -> dict[str, Any]:
+    """The per-environment hyperparameters of ``configs/<algo>.yaml`` (a deep copy)."""
+    if algo not in ALGO_FAMILIES:
+        raise ValueError(
+            f"algo={algo!r} is not an algorithm family; expected one of {ALGO_FAMILIES}"
+        )
+    return copy.deepcopy(_load_yaml_resource(f"{algo}.yaml"))
+
+
+def presets() -> dict[str, Any]:
+    """All presets of ``configs/presets.yaml`` (a deep copy), validated."""
+    data = copy.deepcopy(_load_yaml_resource("presets.yaml"))
+    for name, preset in data.items():
+        _check_section(preset, PRESET_TYPES, f"preset {name!r}")
+    return data
+
+
+def get_preset(name: str) -> dict[str, Any]:
+    """One preset by name (``paper`` or ``quick``)."""
+    available = presets()
+    if name not in available:
+        raise ValueError(f"preset={name!r} is unknown; expected one of {sorted(available)}")
+    return available[name]
+
+
+def known_env_ids(algo: str) -> list[str]:
+    """Environment ids with an entry in ``configs/<algo>.yaml``."""
+    return list(algo_table(algo))
+
+
+# ----------------------------------------------------------------------------------------------
+# validation
+# ----------------------------------------------------------------------------------------------
+def _type_names(types: tuple[type, ...]) -> str:
+    return " or ".join("null" if t is type(None) else t.__name__ for t in types)
+
+
+def _check_value(value: Any, types: tuple[type, ...], where: str) -> None:
+    # bool is an int subclass: accept it only where bool is expected
+    ok = isinstance(value, types) and not (
+        isinstance(value, bool) and bool not in types and int in types
+    )
+    if not ok:
+        raise ValueError(
+            f"{where} must be {_type_names(types)}, got {value!r} ({type(value).__name__})"
+        )
+
+
+def _check_section(
+    section: Mapping[str, Any], types: Mapping[str, tuple[type, ...]], where: str
+) -> None:
+    if not isinstance(section, Mapping):
+        raise ValueError(f"{where} must be a mapping, got {section!r}")
+    for key, value in section.items():
+        if key not in types:
+            raise ValueError(f"unknown key {key!r} in {where}; expected one of {sorted(types)}")
+        _check_value(value, types[key], f"{where}: {key!r}")
+
+
+def validate_hyperparams(hyperparams: Mapping[str, Any], algo: str, where: str) -> None:
+    """Refuse unknown hyperparameters and wrong types (``ValueError`` naming the key)."""
+    _check_section(hyperparams, HYPERPARAM_TYPES[algo], where)
+    if "policy_kwargs" in hyperparams:
+        _check_section(hyperparams["policy_kwargs"], POLICY_KWARGS_TYPES, f"{where}: policy_kwargs")
+    for key in ("n_envs", "n_timesteps", "n_steps", "batch_size", "n_epochs"):
+        if key in hyperparams and hyperparams[key] < 1:
+            raise ValueError(f"{where}: {key!r} must be >= 1, got {hyperparams[key]!r}")
+
+
+def validate_run_config(config: Mapping[str, Any]) -> None:
+    """Check a resolved run config: names, keys and types (``ValueError`` on the first problem)."""
+    expected = {"method", "algo", "env_id", "seed", "preset", "hyperparams"}
+    expected |= {"method_options", "noise", "protocol"}
+    missing = expected - set(config)
+    unknown = set(config) - expected - {"lrpg_version"}
+    if missing or unknown:
+        raise ValueError(
+            f"run config keys: missing {sorted(missing)}, unknown {sorted(unknown)}; "
+            f"expected {sorted(expected)}"
+        )
+    spec = get_method(config["method"])
+    if spec.algo != config["algo"]:
+        raise ValueError(
+            f"method {config['method']!r} is a {spec.algo} method, not {config['algo']!r}"
+        )
+    _check_value(config["seed"], (int,), "seed")
+    where = f"hyperparams of {config['algo']} on {config['env_id']}"
+    validate_hyperparams(config["hyperparams"], config["algo"], where)
+    _check_section(config["noise"], NOISE_TYPES, "noise")
+    _check_section(config["protocol"], PROTOCOL_TYPES, "protocol")
+    validate_conditions(config["protocol"]["conditions"])
+    for key in ("n_episodes", "n_envs", "attack_steps"):
+        if config["protocol"][key] < 1:
+            raise ValueError(f"protocol: {key!r} must be >= 1, got {config['protocol'][key]!r}")
+    spec.validate_options(config["method_options"])
+
+
+# ----------------------------------------------------------------------------------------------
+# overrides
+# ----------------------------------------------------------------------------------------------
+def parse_override(text: str) -> tuple[str | None, list[str], Any]:
+    """Parse ``[algo:]path.to.key=value`` into ``(algo or None, path, value)``.
+
+    The value is read as YAML (``1e-3`` needs a dot: write ``1.0e-3`` or ``0.001``); a path whose
+    first part is not one of :data:`OVERRIDE_SECTIONS` is a hyperparameter.
+
+    >>> parse_override("ppo:n_timesteps=2048")
+    ('ppo', ['hyperparams', 'n_timesteps'], 2048)
+    >>> parse_override("protocol.n_episodes=5")
+    (None, ['protocol', 'n_episodes'], 5)
+    """
+    if "=" not in text:
+        raise ValueError(f"override {text!r} must look like KEY=VALUE (e.g. n_timesteps=2048)")
+    key, raw = text.split("=", 1)
+    algo: str | None = None
+    if ":" in key:
+        algo, key = key.split(":", 1)
+        if algo not in ALGO_FAMILIES:
+            raise ValueError(
+                f"override {text!r}: {algo!r} is not an algorithm family; expected {ALGO_FAMILIES}"
+            )
+    path = [part for part in key.strip().split(".") if part]
+    if not path:
+        raise ValueError(f"override {text!r} has an empty key")
+    if path[0] not in OVERRIDE_SECTIONS:
+        path = ["hyperparams", *path]
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as error:
+        raise ValueError(f"override {text!r}: value {raw!r} is not valid YAML ({error})") from None
+    return algo, path, value
+
+
+def _set_path(target: dict[str, Any], path: Sequence[str], value: Any) -> None:
+    node = target
+    for part in path[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ValueError(
+                f"cannot set {'.'.join(path)!r}: {part!r} holds {child!r}, not a mapping"
+            )
+        node = child
+    node[path[-1]] = value
+
+
+def deep_merge(base: Mapping[str, Any], update: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` updated by ``update``, mappings merged recursively (inputs untouched)."""
+    merged = copy.deepcopy(dict(base))
+    for key, value in update.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = deep_merge(merged[key], value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+# ----------------------------------------------------------------------------------------------
+# resolution
+# ----------------------------------------------------------------------------------------------
+def resolve_run_config(
+    method: str,
+    env_id: str,
+    seed: int,
+    preset: str = "paper",
+    overrides: Iterable[str] = (),
+) -> dict[str, Any]:
+    """The full, validated config of one run (see the module docstring for its layout)."""
+    from lrpg import __version__
+
+    spec = get_method(method)
+    table = algo_table(spec.algo)
+    if env_id not in table:
+        raise ValueError(
+            f"env {env_id!r} has no entry in configs/{spec.algo}.yaml (method {method!r}); "
+            f"known environments for {spec.algo}: {sorted(table)}"
+        )
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    chosen = get_preset(preset)
+    hyperparams = table[env_id]
+    validate_hyperparams(hyperparams, spec.algo, f"configs/{spec.algo}.yaml: {env_id}")
+    preset_hp = chosen.get("hyperparams", {}).get(spec.algo, {}).get(env_id, {})
+    validate_hyperparams(preset_hp, spec.algo, f"preset {preset!r}: {spec.algo}.{env_id}")
+    config: dict[str, Any] = {
+        "lrpg_version": __version__,
+        "method": method,
+        "algo": spec.algo,
+        "env_id": env_id,
+        "seed": seed,
+        "preset": preset,
+        "hyperparams": deep_merge(hyperparams, preset_hp),
+        "method_options": deep_merge(
+            spec.default_options(), chosen.get("method_options", {}).get(spec.base_name, {})
+        ),
+        "noise": spec_noise(env_id),
+        "protocol": deep_merge(DEFAULT_PROTOCOL, chosen.get("protocol", {})),
+    }
+    _check_section(config["protocol"], PROTOCOL_TYPES, f"preset {preset!r}: protocol")
+    for text in overrides:
+        algo, path, value = parse_override(text)
+        if algo is not None and algo != spec.algo:
+            continue
+        _set_path(config, path, value)
+    if config["protocol"].get("conditions") is None:
+        config["protocol"]["conditions"] = paper_conditions(env_id)
+    validate_run_config(config)
+    return config
+
+
+def spec_noise(env_id: str) -> dict[str, float]:
+    """The paper's design/evaluation kernel sizes for ``env_id`` (Appendix C)."""
+    from lrpg.experiments.protocol import paper_noise
+
+    return paper_noise(env_id)
+
+
+def expand_methods(methods: Iterable[str], sa_ppo_kappas: Sequence[float]) -> list[str]:
+    """Expand the table name ``sa_ppo`` into one method per kappa (``sa_ppo_k1``, ...)."""
+    expanded: list[str] = []
+    for name in methods:
+        if name == "sa_ppo":
+            expanded.extend(f"sa_ppo_k{_kappa_text(kappa)}" for kappa in sa_ppo_kappas)
+        else:
+            get_method(name)  # refuse unknown names now
+            expanded.append(name)
+    return expanded
+
+
+def _kappa_text(kappa: float) -> str:
+    return f"{float(kappa):g}"
+
+
+def validate_sweep(methods: Sequence[str], envs: Sequence[str], seeds: Sequence[int]) -> None:
+    """Refuse empty or unknown method/environment lists and bad seeds, naming them."""
+    if not methods:
+        raise ValueError(f"methods must not be empty; known methods: {known_method_names()}")
+    if not envs:
+        raise ValueError("envs must not be empty")
+    if not seeds:
+        raise ValueError("seeds must not be empty")
+    for seed in seeds:
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise ValueError(f"seeds must be non-negative integers, got {seed!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {list(seeds)}")

@@ -1,0 +1,250 @@
+"""The methods of the paper's tables: name -> algorithm class and robustness settings.
+
+=================  ======  =========================================================
+name               family  what it trains
+=================  ======  =========================================================
+``ppo``            ppo     SB3 PPO (the vanilla baseline)
+``lr_ppo_ku``      ppo     LR-PPO with K_T under the uniform kernel T~^u (eq. 6-7)
+``lr_ppo_kg``      ppo     LR-PPO with K_T under the Gaussian kernel T~^g
+``sa_ppo_k<k>``    ppo     SA-PPO with regulariser weight kappa = k (Appendix C:
+                           kappa in {0.1, 1, 2}, best per table entry)
+``a2c``            a2c     SB3 A2C with Adam
+``lr_a2c_ku``      a2c     LR-A2C with K_T under T~^u
+``lr_a2c_kg``      a2c     LR-A2C with K_T under T~^g
+``lr_a2c_kd``      a2c     LR-A2C with K_D (Section 6) under T~^u
+``sac``            sac     SB3 SAC
+``lr_sac_ku``      sac     LR-SAC with K_T under T~^u
+``lr_sac_kg``      sac     LR-SAC with K_T under T~^g
+=================  ======  =========================================================
+
+In a sweep, ``sa_ppo`` stands for one method per kappa of the preset; the report keeps the
+best kappa per entry under one ``SA-PPO`` column, as the paper does.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+ALGO_FAMILIES: tuple[str, ...] = ("a2c", "ppo", "sac")
+
+#: robustness objective kinds: name -> (objective class in lrpg.objectives, noise kernel)
+ROBUSTNESS_KINDS: dict[str, tuple[str, str]] = {
+    "KT_uniform": ("KT", "uniform"),
+    "KT_gaussian": ("KT", "gaussian"),
+    "KD_uniform": ("KD", "uniform"),
+}
+
+_SA_PPO = re.compile(r"^sa_ppo_k(?P<kappa>\d+(\.\d+)?)$")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One column of the paper's tables.
+
+    :param name: the method's name in configs, run directories and the CLI.
+    :param algo: the algorithm family (which ``configs/<algo>.yaml`` it reads).
+    :param column: the table column it belongs to (kappa variants share ``sa_ppo``).
+    :param label: the column header (Markdown); ``latex`` is the LaTeX one.
+    :param algorithm: ``module:Class`` of the algorithm.
+    :param robustness: a key of :data:`ROBUSTNESS_KINDS`, or None for no robustness term.
+    :param kappa: SA-PPO's regulariser weight, or None.
+    """
+
+    name: str
+    algo: str
+    column: str
+    label: str
+    latex: str
+    algorithm: str
+    robustness: str | None = None
+    kappa: float | None = None
+
+    @property
+    def base_name(self) -> str:
+        """The name presets use for its options (``sa_ppo`` for every kappa)."""
+        return self.column
+
+    def algorithm_class(self) -> type:
+        module_name, class_name = self.algorithm.split(":")
+        return getattr(importlib.import_module(module_name), class_name)
+
+    def default_options(self) -> dict[str, Any]:
+        """Method options stored in the run config (the algorithm's own defaults otherwise)."""
+        if self.robustness is not None:
+            return {"lexicographic": {}}
+        if self.kappa is not None:
+            return {"kappa": self.kappa}
+        return {}
+
+    def validate_options(self, options: Mapping[str, Any]) -> None:
+        """Refuse option keys this method does not take, and bad lexicographic settings."""
+        allowed = set(self.default_options())
+        if self.kappa is not None:
+            allowed |= {"attack_eps", "attack_steps"}
+        unknown = set(options) - allowed
+        if unknown:
+            raise ValueError(
+                f"unknown method_options {sorted(unknown)} for method {self.name!r}; "
+                f"expected a subset of {sorted(allowed)}"
+            )
+        if "lexicographic" in options:
+            from lrpg.lexicographic import LexicographicConfig
+
+            if not isinstance(options["lexicographic"], Mapping):
+                raise ValueError(
+                    f"method_options.lexicographic of {self.name!r} must be a mapping, "
+                    f"got {options['lexicographic']!r}"
+                )
+            try:
+                LexicographicConfig.from_value(dict(options["lexicographic"]))
+            except TypeError as error:
+                raise ValueError(
+                    f"method_options.lexicographic of {self.name!r}: {error}"
+                ) from None
+        if "kappa" in options and (
+            not isinstance(options["kappa"], (int, float)) or options["kappa"] < 0
+        ):
+            raise ValueError(
+                f"method_options.kappa of {self.name!r} must be a number >= 0, got {options['kappa']!r}"
+            )
+
+    def algorithm_kwargs(
+        self, options: Mapping[str, Any], noise: Mapping[str, float]
+    ) -> dict[str, Any]:
+        """Constructor arguments the method adds to SB3's (``robustness=``, ``kappa=`` ...)."""
+        kwargs: dict[str, Any] = {}
+        if self.robustness is not None:
+            from lrpg import objectives
+            from lrpg.disturbances import GaussianNoise, UniformNoise
+
+            objective_name, kernel = ROBUSTNESS_KINDS[self.robustness]
+            perturbation = (
+                UniformNoise(noise["uniform_bound"])
+                if kernel == "uniform"
+                else GaussianNoise(noise["gaussian_std"])
+            )
+            kwargs["robustness"] = getattr(objectives, objective_name)(perturbation)
+            kwargs["lexicographic"] = dict(options.get("lexicographic", {}))
+        if self.kappa is not None:
+            kwargs.update({key: value for key, value in options.items()})
+        return kwargs
+
+
+def _builtin_methods() -> dict[str, MethodSpec]:
+    sb3 = "stable_baselines3"
+    specs = [
+        MethodSpec("ppo", "ppo", "ppo", "PPO", "PPO", f"{sb3}:PPO"),
+        MethodSpec(
+            "lr_ppo_ku",
+            "ppo",
+            "lr_ppo_ku",
+            "LR-PPO(K_T^u)",
+            r"LR$_{\text{PPO}}$$(K^u_{T})$",
+            "lrpg.algorithms.ppo:LRPPO",
+            "KT_uniform",
+        ),
+        MethodSpec(
+            "lr_ppo_kg",
+            "ppo",
+            "lr_ppo_kg",
+            "LR-PPO(K_T^g)",
+            r"LR$_{\text{PPO}}$$(K^g_{T})$",
+            "lrpg.algorithms.ppo:LRPPO",
+            "KT_gaussian",
+        ),
+        MethodSpec("a2c", "a2c", "a2c", "A2C", "A2C", f"{sb3}:A2C"),
+        MethodSpec(
+            "lr_a2c_ku",
+            "a2c",
+            "lr_a2c_ku",
+            "LR-A2C(K_T^u)",
+            r"LR$_{\text{A2C}}$$(K^u_{T})$",
+            "lrpg.algorithms.a2c:LRA2C",
+            "KT_uniform",
+        ),
+        MethodSpec(
+            "lr_a2c_kg",
+            "a2c",
+            "lr_a2c_kg",
+            "LR-A2C(K_T^g)",
+            r"LR$_{\text{A2C}}$$(K^g_{T})$",
+            "lrpg.algorithms.a2c:LRA2C",
+            "KT_gaussian",
+        ),
+        MethodSpec(
+            "lr_a2c_kd",
+            "a2c",
+            "lr_a2c_kd",
+            "LR-A2C(K_D)",
+            r"LR$_{\text{A2C}}$$(K_D)$",
+            "lrpg.algorithms.a2c:LRA2C",
+            "KD_uniform",
+        ),
+        MethodSpec("sac", "sac", "sac", "SAC", "SAC", f"{sb3}:SAC"),
+        MethodSpec(
+            "lr_sac_ku",
+            "sac",
+            "lr_sac_ku",
+            "LR-SAC(K_T^u)",
+            r"LR$_{\text{SAC}}$ $(K^u_{T})$",
+            "lrpg.algorithms.sac:LRSAC",
+            "KT_uniform",
+        ),
+        MethodSpec(
+            "lr_sac_kg",
+            "sac",
+            "lr_sac_kg",
+            "LR-SAC(K_T^g)",
+            r"LR$_{\text{SAC}}$ $(K^g_{T})$",
+            "lrpg.algorithms.sac:LRSAC",
+            "KT_gaussian",
+        ),
+    ]
+    return {spec.name: spec for spec in specs}
+
+
+METHODS: dict[str, MethodSpec] = _builtin_methods()
+
+#: column order of the tables, per family (the paper's order)
+TABLE_COLUMNS: dict[str, tuple[str, ...]] = {
+    "ppo": ("ppo", "lr_ppo_ku", "lr_ppo_kg", "sa_ppo"),
+    "a2c": ("a2c", "lr_a2c_ku", "lr_a2c_kg", "lr_a2c_kd"),
+    "sac": ("sac", "lr_sac_ku", "lr_sac_kg"),
+}
+
+COLUMN_LABELS: dict[str, tuple[str, str]] = {
+    **{name: (spec.label, spec.latex) for name, spec in METHODS.items()},
+    "sa_ppo": ("SA-PPO", "SA-PPO"),
+}
+
+
+def get_method(name: str) -> MethodSpec:
+    """The :class:`MethodSpec` of a method name (``sa_ppo_k<kappa>`` for any kappa)."""
+    if name in METHODS:
+        return METHODS[name]
+    match = _SA_PPO.match(name) if isinstance(name, str) else None
+    if match:
+        kappa = float(match.group("kappa"))
+        return MethodSpec(
+            name,
+            "ppo",
+            "sa_ppo",
+            f"SA-PPO(kappa={kappa:g})",
+            f"SA-PPO($\\kappa={kappa:g}$)",
+            "lrpg.algorithms.sappo:SAPPO",
+            None,
+            kappa,
+        )
+    raise ValueError(
+        f"method {name!r} is unknown; expected one of {known_method_names()} "
+        "(sa_ppo_k<kappa>, e.g. sa_ppo_k1, for one SA-PPO kappa)"
+    )
+
+
+def known_method_names() -> list[str]:
+    """Method names accepted in a sweep (``sa_ppo`` expands to the preset's kappas)."""
+    return [*METHODS, "sa_ppo"]

@@ -1,0 +1,195 @@
+"""The evaluation protocol of Section 6 and Appendix C.
+
+Every agent is scored under the same conditions, ``n_episodes`` episodes each:
+
+* ``clean``: the noiseless environment (the tables' empty-set row);
+* ``T1``: the uniform kernel T~^u, ``x~ = x + xi``, ``||xi||_inf <= b`` (b per environment);
+* ``T2``: the Gaussian kernel T~^g, ``xi ~ N(0, 0.5^2)``;
+* ``T_adv_<eps>``: the KL attack T_adv^eps (Appendix C.1, "Extended Results"): SGLD ascent of
+  ``D_KL(pi(x), pi(x~))`` over the L2 ball ``||x - x~||_2 <= eps``, eps in {0.5, 1, 2}
+  (MiniGrid only, as in the paper).
+
+Kernel sizes and the default list of conditions come from :mod:`lrpg.disturbances.presets`.
+
+Common random numbers: episode ``i`` of every agent and every condition starts from the same
+environment seed (``protocol.episode_seed + i``) and the noise draws come from a generator
+seeded with ``protocol.noise_seed``, so differences between agents come from the policies and
+the perturbations, not the luck of the draw.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+#: the default protocol (the ``paper`` preset); presets and ``--set protocol.KEY=V`` change it
+DEFAULT_PROTOCOL: dict[str, Any] = {
+    "n_episodes": 50,
+    "episode_seed": 100_000,
+    "noise_seed": 0,
+    "n_envs": 10,
+    "deterministic": True,
+    # None: the paper's conditions for the environment (resolved into the run config)
+    "conditions": None,
+    "attack_norm": "l2",
+    "attack_steps": 10,
+    "attack_method": "sgld",
+}
+
+PROTOCOL_TYPES: dict[str, tuple[type, ...]] = {
+    "n_episodes": (int,),
+    "episode_seed": (int,),
+    "noise_seed": (int,),
+    "n_envs": (int,),
+    "deterministic": (bool,),
+    "conditions": (list, type(None)),
+    "attack_norm": (str,),
+    "attack_steps": (int,),
+    "attack_method": (str,),
+}
+
+ATTACK_PREFIX = "T_adv_"
+
+#: table row labels of the conditions (Markdown, LaTeX)
+CONDITION_LABELS: dict[str, tuple[str, str]] = {
+    "clean": ("∅", r"$\emptyset$"),
+    "T1": ("T1", r"$T_1$"),
+    "T2": ("T2", r"$T_2$"),
+}
+
+
+def condition_label(name: str, latex: bool = False) -> str:
+    """The row label of a condition (``T_adv_2`` -> ``T_adv^2``)."""
+    if name in CONDITION_LABELS:
+        return CONDITION_LABELS[name][int(latex)]
+    eps = attack_eps(name)
+    return f"$T_{{adv}}^{{{eps:g}}}$" if latex else f"T_adv^{eps:g}"
+
+
+def attack_eps(name: str) -> float:
+    """The radius of a ``T_adv_<eps>`` condition."""
+    if not name.startswith(ATTACK_PREFIX):
+        raise ValueError(f"condition {name!r} is not an attack (expected T_adv_<eps>)")
+    text = name[len(ATTACK_PREFIX) :]
+    try:
+        eps = float(text)
+    except ValueError:
+        raise ValueError(f"condition {name!r}: {text!r} is not a number") from None
+    if eps <= 0:
+        raise ValueError(f"condition {name!r}: eps must be > 0, got {eps}")
+    return eps
+
+
+def validate_conditions(conditions: Any) -> None:
+    """Refuse unknown condition names (``clean``, ``T1``, ``T2`` or ``T_adv_<eps>``)."""
+    if not isinstance(conditions, list) or not conditions:
+        raise ValueError(f"protocol.conditions must be a non-empty list, got {conditions!r}")
+    for name in conditions:
+        if not isinstance(name, str) or (
+            name not in CONDITION_LABELS and not name.startswith(ATTACK_PREFIX)
+        ):
+            raise ValueError(
+                f"protocol.conditions: {name!r} is unknown; expected clean, T1, T2 or T_adv_<eps>"
+            )
+        if name.startswith(ATTACK_PREFIX):
+            attack_eps(name)
+    if len(set(conditions)) != len(conditions):
+        raise ValueError(f"protocol.conditions has duplicates: {conditions!r}")
+
+
+def paper_noise(env_id: str) -> dict[str, float]:
+    """The paper's kernel sizes for ``env_id`` (uniform bound b, Gaussian std; Appendix C)."""
+    from lrpg.disturbances.presets import PAPER_GAUSSIAN_STD, PAPER_UNIFORM_BOUNDS, env_family
+
+    return {
+        "uniform_bound": PAPER_UNIFORM_BOUNDS[env_family(env_id)],
+        "gaussian_std": PAPER_GAUSSIAN_STD,
+    }
+
+
+def paper_conditions(env_id: str) -> list[str]:
+    """The paper's conditions for ``env_id``: clean, T1, T2 and, on MiniGrid, T_adv^0.5/1/2."""
+    from lrpg.disturbances.presets import evaluation_protocol
+
+    return list(evaluation_protocol(env_id))
+
+
+def build_perturbation(name: str, noise: Mapping[str, float], protocol: Mapping[str, Any]) -> Any:
+    """The :class:`~lrpg.disturbances.Perturbation` of a condition (None for ``none``)."""
+    from lrpg.disturbances import GaussianNoise, KLAttack, UniformNoise
+
+    if name == "clean":
+        return None
+    if name == "T1":
+        return UniformNoise(noise["uniform_bound"])
+    if name == "T2":
+        return GaussianNoise(noise["gaussian_std"])
+    return KLAttack(
+        attack_eps(name),
+        norm=protocol["attack_norm"],
+        steps=protocol["attack_steps"],
+        method=protocol["attack_method"],
+    )
+
+
+def make_eval_env(config: Mapping[str, Any], run_path: str | os.PathLike[str]) -> Any:
+    """The evaluation environment of a run: same wrappers, frozen VecNormalize statistics."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from lrpg.envs import make_vec_env
+    from lrpg.experiments.rundir import VECNORMALIZE_FILE
+
+    protocol = config["protocol"]
+    n_envs = min(protocol["n_envs"], protocol["n_episodes"])
+    venv = make_vec_env(config["env_id"], n_envs=n_envs, seed=protocol["episode_seed"])
+    stats = Path(run_path) / VECNORMALIZE_FILE
+    if config["hyperparams"].get("normalize"):
+        venv = VecNormalize.load(str(stats), venv)
+        venv.training = False
+        venv.norm_reward = False
+    return venv
+
+
+def evaluate_agent(
+    model: Any, config: Mapping[str, Any], run_path: str | os.PathLike[str], progress: bool = False
+) -> dict[str, Any]:
+    """Score one trained agent under every condition of ``config['protocol']``.
+
+    :returns: ``{"conditions": {name: {"returns": [...], "lengths": [...]}}, "run": {...},
+        "protocol": {...}, "noise": {...}}``: per-episode values, JSON-serialisable.
+    """
+    from tqdm.auto import tqdm
+
+    from lrpg.evaluation import evaluate
+
+    protocol = config["protocol"]
+    validate_conditions(protocol["conditions"])
+    results: dict[str, Any] = {}
+    bar = tqdm(protocol["conditions"], desc="evaluate", disable=not progress, leave=False)
+    for name in bar:
+        bar.set_postfix_str(name)
+        venv = make_eval_env(config, run_path)
+        try:
+            outcome = evaluate(
+                model,
+                venv,
+                perturbation=build_perturbation(name, config["noise"], protocol),
+                n_episodes=protocol["n_episodes"],
+                seed=protocol["episode_seed"],
+                deterministic=protocol["deterministic"],
+                perturbation_seed=protocol["noise_seed"],
+            )
+        finally:
+            venv.close()
+        results[name] = {
+            "returns": [float(r) for r in outcome.returns],
+            "lengths": [int(n) for n in outcome.lengths],
+        }
+    return {
+        "run": {key: config[key] for key in ("method", "algo", "env_id", "seed", "preset")},
+        "protocol": dict(protocol),
+        "noise": dict(config["noise"]),
+        "conditions": results,
+    }

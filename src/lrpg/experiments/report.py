@@ -1,0 +1,506 @@
+"""The report: the paper's tables (Markdown, LaTeX, CSV) and plots, from complete runs only.
+
+Statistics per table entry (environment, method, condition), over the agents (seeds):
+
+* ``median`` ± ``std``: the median over agents of each agent's mean return, and the standard
+  deviation (``ddof=0``) of those means across agents -- the paper's entry (Section 6: "scores
+  of the median agent"; DESIGN.md: ± is the std across agents);
+* ``iqm`` with ``[iqm_low, iqm_high]``: rliable's interquartile mean of the agents' means with a
+  95% stratified-bootstrap percentile interval;
+* ``regret`` with ``[regret_low, regret_high]``: the robustness regret rho(pi, T) = J(pi) -
+  J(<pi, T>) (Section 2), estimated per agent as its clean mean return minus its mean return
+  under the condition (episodes share seeds, so the difference is paired), averaged over agents,
+  with a 95% stratified-bootstrap interval over agents (rliable).
+
+SA-PPO is trained with several kappas; as in Appendix C its column holds, per environment and
+condition, the kappa with the best median (the chosen kappa is kept in the CSV).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from lrpg.experiments.methods import COLUMN_LABELS, TABLE_COLUMNS, get_method
+from lrpg.experiments.protocol import condition_label
+from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_save, atomic_write_text
+
+ENTRY_KEYS = ("env_id", "column", "condition")
+
+
+@dataclass(frozen=True)
+class TableLayout:
+    """One of the paper's tables: which environments, conditions and method families."""
+
+    name: str
+    title: str
+    envs: tuple[str, ...]
+    conditions: tuple[str, ...]
+    families: tuple[str, ...]
+
+
+MINIGRID = (
+    "MiniGrid-LavaGapS6-v0",
+    "MiniGrid-LavaCrossingS9N1-v0",
+    "MiniGrid-Dynamic-Obstacles-6x6-v0",
+)
+CONTINUOUS = ("MountainCarContinuous-v0", "LunarLanderContinuous", "BipedalWalker-v3")
+
+LAYOUTS: tuple[TableLayout, ...] = (
+    TableLayout(
+        "table1",
+        "Table 1: reward of LRPG and baselines on discrete control tasks",
+        MINIGRID,
+        ("clean", "T1", "T2", "T_adv_2"),
+        ("ppo", "a2c"),
+    ),
+    TableLayout(
+        "adversarial",
+        "Extended results (Appendix C.1): adversarial disturbances",
+        MINIGRID,
+        ("clean", "T1", "T2", "T_adv_0.5", "T_adv_1", "T_adv_2"),
+        ("ppo", "a2c"),
+    ),
+    TableLayout(
+        "table4",
+        "Table 4: reward of LRPG and baselines on continuous control tasks",
+        CONTINUOUS,
+        ("clean", "T1", "T2"),
+        ("ppo", "sac"),
+    ),
+)
+
+ENV_SHORT = {
+    "MiniGrid-LavaGapS6-v0": "LavaGap",
+    "MiniGrid-LavaCrossingS9N1-v0": "LavaCrossing",
+    "MiniGrid-Dynamic-Obstacles-6x6-v0": "DynamicObstacles",
+    "MountainCarContinuous-v0": "MountainCar",
+    "LunarLanderContinuous": "LunarLander",
+    "BipedalWalker-v3": "BipedalWalker",
+}
+
+
+# ----------------------------------------------------------------------------------------------
+# loading
+# ----------------------------------------------------------------------------------------------
+def find_runs(sweep_dirs: Iterable[str | os.PathLike[str]]) -> list[RunDir]:
+    """Complete runs (``DONE`` present) under the given sweep or run directories."""
+    runs: list[RunDir] = []
+    for root in map(Path, sweep_dirs):
+        if not root.is_dir():
+            raise ValueError(f"report input {str(root)!r} is not a directory")
+        candidates = [root] if RunDir(root).config_path.exists() else sorted(root.iterdir())
+        for path in candidates:
+            if path.is_dir() and not path.name.startswith("_") and RunDir(path).is_complete:
+                runs.append(RunDir(path))
+    return runs
+
+
+def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
+    """One row per evaluation episode: env_id, method, column, algo, seed, condition,
+    episode, return, length."""
+    rows: list[dict[str, Any]] = []
+    for run in runs:
+        evaluation = run.read_evaluation()
+        info = evaluation["run"]
+        column = get_method(info["method"]).column
+        for condition, data in evaluation["conditions"].items():
+            for episode, (ret, length) in enumerate(
+                zip(data["returns"], data["lengths"], strict=True)
+            ):
+                rows.append(
+                    {
+                        "env_id": info["env_id"],
+                        "method": info["method"],
+                        "column": column,
+                        "algo": info["algo"],
+                        "seed": info["seed"],
+                        "condition": condition,
+                        "episode": episode,
+                        "return": float(ret),
+                        "length": int(length),
+                    }
+                )
+    columns = [
+        "env_id",
+        "method",
+        "column",
+        "algo",
+        "seed",
+        "condition",
+        "episode",
+        "return",
+        "length",
+    ]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def agent_scores(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Each agent's mean return per condition: env_id, method, column, algo, seed, condition,
+    score."""
+    keys = ["env_id", "method", "column", "algo", "seed", "condition"]
+    return episodes.groupby(keys, sort=True)["return"].mean().rename("score").reset_index()
+
+
+# ----------------------------------------------------------------------------------------------
+# statistics
+# ----------------------------------------------------------------------------------------------
+def _interval(
+    values: np.ndarray, aggregate: str, reps: int, seed: int
+) -> tuple[float, float, float]:
+    """rliable point estimate and 95% stratified-bootstrap percentile interval of ``values``
+    (agents; one task) under ``aggregate`` (``iqm`` or ``mean``)."""
+    from lrpg.experiments._rliable import library, metrics
+
+    func = {"iqm": metrics.aggregate_iqm, "mean": metrics.aggregate_mean}[aggregate]
+    scores = {"x": np.asarray(values, dtype=float).reshape(-1, 1)}
+    point, interval = library.get_interval_estimates(
+        scores,
+        lambda s: np.array([func(s)]),
+        reps=reps,
+        random_state=np.random.RandomState(seed),
+    )
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+def summarize(episodes: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """One row per (env_id, method, condition) with the module docstring's statistics."""
+    scores = agent_scores(episodes)
+    clean = scores[scores["condition"] == "clean"].set_index(["env_id", "method", "seed"])["score"]
+    rows: list[dict[str, Any]] = []
+    for (env_id, method, condition), group in scores.groupby(
+        ["env_id", "method", "condition"], sort=True
+    ):
+        values = group["score"].to_numpy()
+        iqm, iqm_low, iqm_high = _interval(values, "iqm", reps, seed)
+        row: dict[str, Any] = {
+            "env_id": env_id,
+            "method": method,
+            "column": group["column"].iloc[0],
+            "algo": group["algo"].iloc[0],
+            "condition": condition,
+            "n_agents": int(len(values)),
+            "median": float(np.median(values)),
+            "std": float(np.std(values)),
+            "iqm": iqm,
+            "iqm_low": iqm_low,
+            "iqm_high": iqm_high,
+        }
+        keys = [(env_id, method, s) for s in group["seed"]]
+        if all(key in clean.index for key in keys):
+            regrets = clean.loc[keys].to_numpy() - values
+            row["regret"], row["regret_low"], row["regret_high"] = _interval(
+                regrets, "mean", reps, seed
+            )
+        else:
+            row["regret"] = row["regret_low"] = row["regret_high"] = float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def table_entries(summary: pd.DataFrame) -> pd.DataFrame:
+    """One row per table entry (env_id, column, condition): methods that share a column (SA-PPO's
+    kappas) are reduced to the one with the best median; ``method`` says which."""
+    if summary.empty:
+        return summary.assign(best=pd.Series(dtype=bool))
+    order = summary.sort_values(["median", "method"], ascending=[False, True])
+    entries = order.groupby(list(ENTRY_KEYS), sort=True).head(1).copy()
+    entries["best"] = False
+    for (_, _, _), group in entries.groupby(["env_id", "condition", "algo"]):
+        # the best as displayed: every entry whose 2-decimal median equals the top one (ties bold)
+        shown = group["median"].round(2)
+        entries.loc[group.index[shown == shown.max()], "best"] = True
+    return entries.sort_values(list(ENTRY_KEYS)).reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# tables
+# ----------------------------------------------------------------------------------------------
+def _cell(entry: pd.Series | None, latex: bool) -> str:
+    if entry is None:
+        return "–" if not latex else "--"
+    value = f"{entry['median']:.2f}"
+    if entry["best"]:
+        value = rf"\bf{{{value}}}" if latex else f"**{value}**"
+    sep = r"$\pm$" if latex else " ± "
+    return f"{value}{sep}{entry['std']:.3f}"
+
+
+def _layout_grid(
+    entries: pd.DataFrame, layout: TableLayout
+) -> tuple[list[str], list[tuple[str, str, list[str]]]] | None:
+    """Columns and rows (env, condition, cells) of a layout, or None when it has no data."""
+    present = entries[
+        entries["env_id"].isin(layout.envs) & entries["condition"].isin(layout.conditions)
+    ]
+    if present.empty:
+        return None
+    families = [f for f in layout.families if (present["algo"] == f).any()]
+    columns = [c for f in families for c in TABLE_COLUMNS[f]]
+    index = {(r.env_id, r.column, r.condition): r for r in present.itertuples(index=False)}
+    rows = []
+    for env_id in layout.envs:
+        if not (present["env_id"] == env_id).any():
+            continue
+        for condition in layout.conditions:
+            entries_row = [index.get((env_id, column, condition)) for column in columns]
+            rows.append((env_id, condition, entries_row))
+    return columns, rows
+
+
+def render_table(entries: pd.DataFrame, layout: TableLayout, fmt: str) -> str | None:
+    """A layout as Markdown (``md``), LaTeX (``tex``) or CSV (``csv``); None without data."""
+    grid = _layout_grid(entries, layout)
+    if grid is None:
+        return None
+    columns, rows = grid
+    latex = fmt == "tex"
+
+    def cell(entry: Any) -> str:
+        return _cell(None if entry is None else pd.Series(entry._asdict()), latex)
+
+    if fmt == "csv":
+        records = []
+        for env_id, condition, row in rows:
+            record = {"env": ENV_SHORT.get(env_id, env_id), "condition": condition}
+            for column, entry in zip(columns, row, strict=True):
+                record[COLUMN_LABELS[column][0]] = (
+                    "" if entry is None else f"{entry.median:.6g}±{entry.std:.6g}"
+                )
+            records.append(record)
+        return pd.DataFrame(records).to_csv(index=False)
+    if fmt == "md":
+        header = "| Noise | " + " | ".join(COLUMN_LABELS[c][0] for c in columns) + " |"
+        lines = [f"**{layout.title}**", "", header, "|---|" + "---:|" * len(columns)]
+        current = None
+        for env_id, condition, row in rows:
+            if env_id != current:
+                lines.append(f"| *{ENV_SHORT.get(env_id, env_id)}* |" + " |" * len(columns))
+                current = env_id
+            cells = " | ".join(cell(e) for e in row)
+            lines.append(f"| {condition_label(condition)} | {cells} |")
+        return "\n".join(lines) + "\n"
+    if fmt == "tex":
+        spec = "@{}l" + "r" * len(columns) + "@{}"
+        lines = [
+            r"\begin{table*}\centering\tiny",
+            rf"\begin{{tabular}}{{{spec}}}\toprule",
+            "Noise & " + " & ".join(COLUMN_LABELS[c][1] for c in columns) + r"\\ \midrule",
+        ]
+        current = None
+        for env_id, condition, row in rows:
+            if env_id != current:
+                if current is not None:
+                    lines.append(r"\midrule")
+                lines.append(
+                    rf"\multicolumn{{2}}{{l}}{{\emph{{{ENV_SHORT.get(env_id, env_id)}}}}}\\"
+                )
+                current = env_id
+            lines.append(
+                condition_label(condition, latex=True)
+                + " & "
+                + " & ".join(cell(e) for e in row)
+                + r"\\"
+            )
+        lines += [r"\bottomrule", r"\end{tabular}", rf"\caption{{{layout.title}}}", r"\end{table*}"]
+        return "\n".join(lines) + "\n"
+    raise ValueError(f"fmt={fmt!r} is unknown; expected 'md', 'tex' or 'csv'")
+
+
+def render_details(entries: pd.DataFrame) -> str:
+    """Markdown table of every entry: n, median ± std, IQM [95% CI], regret rho [95% CI]."""
+    lines = [
+        "| env | noise | method | n | median ± std | IQM [95% CI] | rho [95% CI] |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for e in entries.itertuples(index=False):
+        rho = (
+            "–"
+            if np.isnan(e.regret)
+            else f"{e.regret:.3f} [{e.regret_low:.3f}, {e.regret_high:.3f}]"
+        )
+        lines.append(
+            f"| {ENV_SHORT.get(e.env_id, e.env_id)} | {condition_label(e.condition)} | {e.method} "
+            f"| {e.n_agents} | {e.median:.3f} ± {e.std:.3f} "
+            f"| {e.iqm:.3f} [{e.iqm_low:.3f}, {e.iqm_high:.3f}] | {rho} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------------------------
+# plots
+# ----------------------------------------------------------------------------------------------
+def learning_curves(runs: Sequence[RunDir]) -> pd.DataFrame:
+    """Training curves from each run's ``progress.csv``: env_id, method, seed, timesteps, return
+    (SB3's ``rollout/ep_rew_mean``)."""
+    frames = []
+    for run in runs:
+        path = run.file(PROGRESS_FILE)
+        if not path.exists() or path.stat().st_size == 0:
+            continue
+        progress = pd.read_csv(path)
+        if "rollout/ep_rew_mean" not in progress or "time/total_timesteps" not in progress:
+            continue
+        progress = progress[["time/total_timesteps", "rollout/ep_rew_mean"]].dropna()
+        config = run.read_config()
+        frames.append(
+            pd.DataFrame(
+                {
+                    "env_id": config["env_id"],
+                    "method": config["method"],
+                    "seed": config["seed"],
+                    "timesteps": progress["time/total_timesteps"].to_numpy(),
+                    "return": progress["rollout/ep_rew_mean"].to_numpy(),
+                }
+            )
+        )
+    return (
+        pd.concat(frames, ignore_index=True)
+        if frames
+        else pd.DataFrame(columns=["env_id", "method", "seed", "timesteps", "return"])
+    )
+
+
+def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> list[Path]:
+    """One PNG per environment: per method, the mean over seeds of ``rollout/ep_rew_mean`` on a
+    common grid, shaded with the 95% normal interval of the mean (mean ± 1.96 s / sqrt(n))."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for env_id, env_curves in curves.groupby("env_id"):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for method, group in env_curves.groupby("method"):
+            per_seed = [g.sort_values("timesteps") for _, g in group.groupby("seed")]
+            start = max(g["timesteps"].min() for g in per_seed)
+            stop = min(g["timesteps"].max() for g in per_seed)
+            grid = np.linspace(start, stop, points) if stop > start else np.array([start])
+            values = np.stack([np.interp(grid, g["timesteps"], g["return"]) for g in per_seed])
+            mean = values.mean(axis=0)
+            half = (
+                1.96 * values.std(axis=0, ddof=1) / np.sqrt(len(values))
+                if len(values) > 1
+                else 0 * mean
+            )
+            ax.plot(grid, mean, label=f"{method} (n={len(values)})")
+            ax.fill_between(grid, mean - half, mean + half, alpha=0.2)
+        ax.set_xlabel("timesteps")
+        ax.set_ylabel("episode return (training)")
+        ax.set_title(ENV_SHORT.get(env_id, env_id))
+        ax.legend(fontsize="small")
+        fig.tight_layout()
+        path = out / f"learning_{ENV_SHORT.get(env_id, env_id)}.png"
+        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def plot_utility_robustness(entries: pd.DataFrame, out: Path) -> list[Path]:
+    """One PNG per environment: utility (clean median return, x) against robustness regret rho
+    (y, with its 95% interval), one panel per perturbed condition, one point per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for env_id, env_entries in entries.groupby("env_id"):
+        clean = env_entries[env_entries["condition"] == "clean"].set_index("method")["median"]
+        perturbed = [c for c in env_entries["condition"].unique() if c != "clean"]
+        if clean.empty or not perturbed:
+            continue
+        fig, axes = plt.subplots(
+            1, len(perturbed), figsize=(3.2 * len(perturbed), 3.2), squeeze=False
+        )
+        for ax, condition in zip(axes[0], perturbed, strict=True):
+            rows = env_entries[env_entries["condition"] == condition]
+            for row in rows.itertuples(index=False):
+                if row.method not in clean.index or np.isnan(row.regret):
+                    continue
+                err = [[row.regret - row.regret_low], [row.regret_high - row.regret]]
+                ax.errorbar(
+                    clean[row.method], row.regret, yerr=err, fmt="o", capsize=3, label=row.method
+                )
+            ax.set_title(condition_label(condition))
+            ax.set_xlabel("utility: clean return")
+        axes[0][0].set_ylabel("robustness regret rho")
+        axes[0][-1].legend(fontsize="x-small")
+        fig.suptitle(ENV_SHORT.get(env_id, env_id))
+        fig.tight_layout()
+        path = out / f"utility_robustness_{ENV_SHORT.get(env_id, env_id)}.png"
+        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+# ----------------------------------------------------------------------------------------------
+# the whole report
+# ----------------------------------------------------------------------------------------------
+def build_report(
+    sweep_dirs: Iterable[str | os.PathLike[str]],
+    out: str | os.PathLike[str] | None = None,
+    reps: int = 2000,
+    seed: int = 0,
+    plots: bool = True,
+) -> dict[str, Any]:
+    """Read the complete runs under ``sweep_dirs`` and write the report into ``out`` (default:
+    ``<first sweep dir>/report``).
+
+    Files: ``summary.csv`` (every statistic of every method), ``entries.csv`` (one row per table
+    entry), ``<table>.md/.tex/.csv`` per layout with data, ``report.md`` (all tables and the
+    details), ``learning_<env>.png``, ``utility_robustness_<env>.png``.
+
+    :returns: ``{"markdown": report text, "files": [paths], "n_runs": int}``.
+    """
+    sweep_dirs = [Path(p) for p in sweep_dirs]
+    if not sweep_dirs:
+        raise ValueError("build_report needs at least one sweep directory")
+    runs = find_runs(sweep_dirs)
+    if not runs:
+        raise ValueError(
+            f"no complete runs (with a DONE marker) under {[str(p) for p in sweep_dirs]}"
+        )
+    out_dir = Path(out) if out is not None else sweep_dirs[0] / "report"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = summarize(load_episodes(runs), reps=reps, seed=seed)
+    entries = table_entries(summary)
+    files: list[Path] = []
+
+    def write(name: str, text: str) -> None:
+        atomic_write_text(out_dir / name, text)
+        files.append(out_dir / name)
+
+    write("summary.csv", summary.to_csv(index=False))
+    write("entries.csv", entries.to_csv(index=False))
+    sections = [f"# lrpg report ({len(runs)} complete runs)\n"]
+    for layout in LAYOUTS:
+        for fmt in ("md", "tex", "csv"):
+            text = render_table(entries, layout, fmt)
+            if text is not None:
+                write(f"{layout.name}.{fmt}", text)
+                if fmt == "md":
+                    sections.append(text)
+    sections += [
+        "**Details** (median ± std across agents; IQM and rho with 95% bootstrap CIs)\n",
+        render_details(entries),
+    ]
+    markdown = "\n".join(sections)
+    write("report.md", markdown)
+    if plots:
+        files += plot_learning_curves(learning_curves(runs), out_dir)
+        files += plot_utility_robustness(entries, out_dir)
+    atomic_write_text(
+        out_dir / "runs.json", json.dumps(sorted(str(r.path) for r in runs), indent=2)
+    )
+    return {"markdown": markdown, "files": [str(f) for f in files], "n_runs": len(runs)}

@@ -1,0 +1,209 @@
+"""Run directories: one per (method, environment, seed), written atomically, resumable.
+
+Layout of a run directory::
+
+    config.yaml         the resolved run config (written first)
+    model.zip           the trained SB3 model
+    vecnormalize.pkl    VecNormalize statistics (continuous environments)
+    monitor/            SB3 Monitor CSV files, one per training environment
+    progress.csv        SB3 logger CSV (learning curves)
+    tb/                 TensorBoard event files
+    TRAINED             marker: training finished and model files are in place
+    evaluation.json     the protocol's per-episode returns and lengths
+    DONE                marker: the run is complete (written last)
+
+Every result file is written to a temporary name in the same directory and moved into place
+with :func:`os.replace`, which is atomic on POSIX: a reader sees the old file or the new one,
+never half of one. A run is complete exactly when ``DONE`` exists; the report reads nothing
+else. A run found without ``TRAINED`` was interrupted during training: its files are moved,
+not deleted, to ``<sweep>/_aborted/`` and the run starts again from scratch.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+CONFIG_FILE = "config.yaml"
+MODEL_FILE = "model.zip"
+VECNORMALIZE_FILE = "vecnormalize.pkl"
+MONITOR_DIR = "monitor"
+PROGRESS_FILE = "progress.csv"
+TENSORBOARD_DIR = "tb"
+TRAINED_MARKER = "TRAINED"
+EVALUATION_FILE = "evaluation.json"
+DONE_MARKER = "DONE"
+ABORTED_DIR = "_aborted"
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as indented JSON to ``path`` atomically."""
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def atomic_write_yaml(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as YAML to ``path`` atomically."""
+    atomic_write_text(path, yaml.safe_dump(data, sort_keys=True))
+
+
+def atomic_save(path: str | os.PathLike[str], save: Callable[[Path], None]) -> None:
+    """Atomically produce ``path`` with a saver that writes to a given path (``model.save``).
+
+    The saver writes to a temporary name with the same suffix in the same folder, which is
+    then moved into place.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        save(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def read_yaml(path: str | os.PathLike[str]) -> Any:
+    """Load a YAML file."""
+    return yaml.safe_load(Path(path).read_text())
+
+
+class RunDir:
+    """The files of one run and its state (``new``, ``partial``, ``trained`` or ``done``)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r}, state={self.state!r})"
+
+    def file(self, name: str) -> Path:
+        return self.path / name
+
+    @property
+    def config_path(self) -> Path:
+        return self.path / CONFIG_FILE
+
+    @property
+    def model_path(self) -> Path:
+        return self.path / MODEL_FILE
+
+    @property
+    def vecnormalize_path(self) -> Path:
+        return self.path / VECNORMALIZE_FILE
+
+    @property
+    def evaluation_path(self) -> Path:
+        return self.path / EVALUATION_FILE
+
+    @property
+    def state(self) -> str:
+        """``done`` (DONE exists), ``trained`` (TRAINED exists), ``partial`` (anything else on
+        disk) or ``new`` (no directory or an empty one)."""
+        if (self.path / DONE_MARKER).exists():
+            return "done"
+        if (self.path / TRAINED_MARKER).exists():
+            return "trained"
+        if self.path.exists() and any(self.path.iterdir()):
+            return "partial"
+        return "new"
+
+    @property
+    def is_complete(self) -> bool:
+        return self.state == "done"
+
+    def read_config(self) -> dict[str, Any]:
+        return read_yaml(self.config_path)
+
+    def read_evaluation(self) -> dict[str, Any]:
+        return json.loads(self.evaluation_path.read_text())
+
+    def mark(self, marker: str, info: Mapping[str, Any] | None = None) -> None:
+        """Write a marker file (``TRAINED`` or ``DONE``) atomically, with a JSON payload."""
+        payload = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **(info or {})}
+        atomic_write_json(self.path / marker, payload)
+
+    def archive(self, archive_root: str | os.PathLike[str] | None = None) -> Path:
+        """Move this run's files aside (never delete them) and return where they went.
+
+        The destination is ``<archive_root>/<run name>-<UTC time>[-n]``; by default
+        ``archive_root`` is ``_aborted`` beside the run directory.
+        """
+        root = Path(archive_root) if archive_root is not None else self.path.parent / ABORTED_DIR
+        root.mkdir(parents=True, exist_ok=True)
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        destination = root / f"{self.path.name}-{stamp}"
+        counter = 1
+        while destination.exists():
+            destination = root / f"{self.path.name}-{stamp}-{counter}"
+            counter += 1
+        shutil.move(str(self.path), str(destination))
+        return destination
+
+    def claim(self, config: Mapping[str, Any]) -> str:
+        """Prepare the directory for ``config`` and return the state to resume from.
+
+        * ``done`` or ``trained`` with the same config: resume from there;
+        * ``partial``: the interrupted files are archived and the run starts afresh;
+        * a stored config that differs from ``config``: ``ValueError`` (nothing is touched).
+        """
+        state = self.state
+        if state in ("done", "trained", "partial") and self.config_path.exists():
+            stored = self.read_config()
+            if stored != dict(config):
+                raise ValueError(
+                    f"run directory {str(self.path)!r} holds a run with a different config "
+                    f"(differing keys: {sorted(diff_keys(stored, config))}); refusing to reuse "
+                    "it. Use another output directory."
+                )
+        if state == "partial":
+            self.archive()
+            state = "new"
+        if state == "new":
+            self.path.mkdir(parents=True, exist_ok=True)
+            atomic_write_yaml(self.config_path, dict(config))
+        return state
+
+
+def diff_keys(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> set[str]:
+    """Dotted paths of the keys where two nested mappings differ."""
+    keys: set[str] = set()
+    for key in set(a) | set(b):
+        name = f"{prefix}{key}"
+        left, right = a.get(key, _MISSING), b.get(key, _MISSING)
+        if isinstance(left, Mapping) and isinstance(right, Mapping):
+            keys |= diff_keys(left, right, f"{name}.")
+        elif left != right:
+            keys.add(name)
+    return keys
+
+
+_MISSING = object()

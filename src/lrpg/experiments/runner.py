@@ -1,0 +1,278 @@
+"""Sweeps: methods x environments x seeds, run in parallel and resumable.
+
+A sweep directory holds ``sweep.yaml`` (what was asked: preset, methods, environments, seeds,
+overrides) and one run directory per run, named ``<env>__<method>__s<seed>``. Starting a sweep
+again in the same directory resumes it: finished runs are skipped, trained ones only evaluated,
+interrupted ones archived and restarted. A directory that holds a *different* sweep is refused
+(nothing is touched) unless ``allow_changes=True``; then the old ``sweep.yaml`` is kept as
+``sweep.<n>.yaml`` and runs whose own config changed are archived to ``_superseded/``.
+
+Backends: ``local`` (a process pool, one run per worker, ``workers`` defaults to the number of
+CPU cores) and ``ray`` (one Ray task per run, ``address`` of a cluster or a local instance).
+"""
+
+from __future__ import annotations
+
+import os
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from lrpg.experiments.config import (
+    expand_methods,
+    get_preset,
+    resolve_run_config,
+    validate_sweep,
+)
+from lrpg.experiments.rundir import RunDir, atomic_write_yaml, diff_keys, read_yaml
+
+SWEEP_FILE = "sweep.yaml"
+SUPERSEDED_DIR = "_superseded"
+
+
+@dataclass
+class SweepSpec:
+    """What a sweep runs. Empty ``methods``/``envs``/``seeds`` take the preset's."""
+
+    preset: str = "quick"
+    methods: list[str] = field(default_factory=list)
+    envs: list[str] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+    overrides: list[str] = field(default_factory=list)
+
+    def resolved(self) -> SweepSpec:
+        """This spec with the preset's defaults filled in and ``sa_ppo`` expanded."""
+        preset = get_preset(self.preset)
+        methods = list(self.methods or preset.get("methods", []))
+        kappas = preset.get("sa_ppo_kappas", [0.1, 1.0, 2.0])
+        spec = SweepSpec(
+            preset=self.preset,
+            methods=expand_methods(methods, kappas),
+            envs=list(self.envs or preset.get("envs", [])),
+            seeds=list(self.seeds or preset.get("seeds", [])),
+            overrides=list(self.overrides),
+        )
+        validate_sweep(spec.methods, spec.envs, spec.seeds)
+        return spec
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "preset": self.preset,
+            "methods": list(self.methods),
+            "envs": list(self.envs),
+            "seeds": list(self.seeds),
+            "overrides": list(self.overrides),
+        }
+
+
+def run_name(method: str, env_id: str, seed: int) -> str:
+    """The run directory's name, ``<env>__<method>__s<seed>`` (CleanRL-style, no timestamp so
+    that a restarted sweep finds its runs)."""
+    return f"{env_id}__{method}__s{seed}"
+
+
+def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
+    """``(run name, resolved run config)`` for every run of a resolved spec; all configs are
+    validated here, before anything is written."""
+    return [
+        (
+            run_name(method, env_id, seed),
+            resolve_run_config(method, env_id, seed, spec.preset, spec.overrides),
+        )
+        for env_id in spec.envs
+        for method in spec.methods
+        for seed in spec.seeds
+    ]
+
+
+def prepare_sweep_dir(
+    out: str | os.PathLike[str], spec: SweepSpec, allow_changes: bool = False
+) -> list[tuple[Path, dict[str, Any]]]:
+    """Validate the whole sweep, check ``out`` against it, write ``sweep.yaml``, return the runs.
+
+    :raises ValueError: a bad config (nothing written), or ``out`` holds a different sweep and
+        ``allow_changes`` is False (nothing touched).
+    """
+    out = Path(out)
+    resolved = spec.resolved()
+    runs = plan_runs(resolved)
+    sweep_file = out / SWEEP_FILE
+    record = resolved.as_dict()
+    if sweep_file.exists():
+        stored = read_yaml(sweep_file)
+        if stored != record:
+            if not allow_changes:
+                raise ValueError(
+                    f"{str(out)!r} holds a different sweep (differing: "
+                    f"{sorted(diff_keys(stored, record))}); refusing to reuse it. Choose another "
+                    "--out, or pass --allow-changes to extend it (finished runs whose config is "
+                    "unchanged are kept, others are moved to _superseded/)."
+                )
+            _archive_sweep_file(out)
+    elif out.exists() and any(p for p in out.iterdir() if not p.name.startswith("_")):
+        raise ValueError(
+            f"{str(out)!r} exists, is not empty and holds no {SWEEP_FILE}; refusing to write "
+            "a sweep into it. Choose another --out."
+        )
+    planned = [(out / name, config) for name, config in runs]
+    for path, config in planned:
+        run = RunDir(path)
+        if run.config_path.exists() and run.read_config() != config:
+            if not allow_changes:
+                raise ValueError(
+                    f"run {str(path)!r} holds a different config "
+                    f"(differing: {sorted(diff_keys(run.read_config(), config))}); refusing to "
+                    "reuse it. Pass --allow-changes to move it to _superseded/."
+                )
+            run.archive(out / SUPERSEDED_DIR)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_yaml(sweep_file, record)
+    return planned
+
+
+def _archive_sweep_file(out: Path) -> None:
+    counter = 1
+    while (out / f"sweep.{counter}.yaml").exists():
+        counter += 1
+    os.replace(out / SWEEP_FILE, out / f"sweep.{counter}.yaml")
+
+
+def _run_job(config: Mapping[str, Any], path: str, progress: bool) -> dict[str, Any]:
+    """A worker's job: one run, errors returned (not raised) so the sweep can go on."""
+    import torch
+
+    from lrpg.experiments.train import execute_run
+
+    torch.set_num_threads(1)
+    try:
+        return execute_run(config, path, progress=progress)
+    except Exception as error:  # report and carry on with the other runs
+        return {
+            "run": path,
+            "status": "failed",
+            "error": f"{type(error).__name__}: {error}",
+            "traceback": traceback.format_exc(),
+        }
+
+
+def run_sweep(
+    out: str | os.PathLike[str],
+    spec: SweepSpec,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    allow_changes: bool = False,
+    progress: bool = True,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run (or resume) a sweep in ``out`` and return one status dict per run.
+
+    :param backend: ``local`` (process pool) or ``ray``.
+    :param workers: parallel runs for ``local`` (default: CPU cores); ``1`` runs in-process.
+    :param address: Ray cluster address (``auto``, ``ray://host:port``); None starts a local
+        Ray instance with ``workers`` CPUs.
+    """
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend={backend!r} is unknown; expected 'local' or 'ray'")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    planned = prepare_sweep_dir(out, spec, allow_changes=allow_changes)
+    pending = [(str(path), config) for path, config in planned if not RunDir(path).is_complete]
+    results = [
+        {"run": str(path), "status": "skipped", "resumed_from": "done"}
+        for path, _ in planned
+        if RunDir(path).is_complete
+    ]
+    runner = _run_ray if backend == "ray" else _run_local
+    results += runner(pending, workers, address, progress, len(planned), len(results), on_result)
+    return results
+
+
+def _bar(total: int, initial: int, progress: bool) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc="sweep", unit="run", disable=not progress)
+
+
+def _run_local(
+    pending: Sequence[tuple[str, Mapping[str, Any]]],
+    workers: int | None,
+    address: str | None,
+    progress: bool,
+    total: int,
+    done: int,
+    on_result: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
+    workers = workers or os.cpu_count() or 1
+    results: list[dict[str, Any]] = []
+    bar = _bar(total, done, progress)
+    try:
+        if workers == 1:
+            for path, config in pending:
+                results.append(_finish(_run_job(config, path, False), bar, on_result))
+            return results
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(_run_job, config, path, False) for path, config in pending}
+            while futures:
+                finished, futures = wait(futures, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    results.append(_finish(future.result(), bar, on_result))
+    finally:
+        bar.close()
+    return results
+
+
+def _run_ray(
+    pending: Sequence[tuple[str, Mapping[str, Any]]],
+    workers: int | None,
+    address: str | None,
+    progress: bool,
+    total: int,
+    done: int,
+    on_result: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        init_kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is not None:
+            init_kwargs["address"] = address
+        else:
+            init_kwargs["num_cpus"] = workers or os.cpu_count() or 1
+        ray.init(**init_kwargs)
+    results: list[dict[str, Any]] = []
+    bar = _bar(total, done, progress)
+    try:
+        remote_job = ray.remote(num_cpus=1)(_run_job)
+        refs = [remote_job.remote(dict(config), path, False) for path, config in pending]
+        while refs:
+            ready, refs = ray.wait(refs, num_returns=1)
+            results.append(_finish(ray.get(ready[0]), bar, on_result))
+    finally:
+        bar.close()
+        if started_here:
+            ray.shutdown()
+    return results
+
+
+def _finish(
+    result: dict[str, Any], bar: Any, on_result: Callable[[dict[str, Any]], None] | None
+) -> dict[str, Any]:
+    bar.update(1)
+    if result.get("status") == "failed":
+        bar.write(f"run failed: {result['run']}: {result['error']}")
+    if on_result is not None:
+        on_result(result)
+    return result
+
+
+def completed_runs(out: str | os.PathLike[str]) -> Iterable[RunDir]:
+    """The complete runs (``DONE`` present) directly under ``out``, sorted by name."""
+    for path in sorted(Path(out).iterdir()):
+        if path.is_dir() and not path.name.startswith("_") and RunDir(path).is_complete:
+            yield RunDir(path)

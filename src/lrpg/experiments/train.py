@@ -1,0 +1,174 @@
+"""One run end to end: build the algorithm from a run config, train, save, evaluate.
+
+:func:`execute_run` is what every backend (the CLI's ``lrpg train``, the local process pool and
+Ray) calls. It is resumable: a finished run is skipped, a trained one is only evaluated, and an
+interrupted one is archived and started again (see :mod:`lrpg.experiments.rundir`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from lrpg.experiments.methods import get_method
+from lrpg.experiments.rundir import (
+    DONE_MARKER,
+    MONITOR_DIR,
+    TENSORBOARD_DIR,
+    TRAINED_MARKER,
+    RunDir,
+    atomic_save,
+    atomic_write_json,
+)
+
+#: hyperparameters that configure the run, not the SB3 constructor
+RUN_KEYS: tuple[str, ...] = ("policy", "n_envs", "n_timesteps", "normalize")
+
+
+def _resolve_class(name: str, kind: str) -> type:
+    """Map a class name in a YAML file to the class (``MiniGridCNN``, ``ReLU``, ``Adam``)."""
+    import torch
+
+    from lrpg import nets
+
+    namespaces = {
+        "features_extractor_class": [nets],
+        "activation_fn": [torch.nn],
+        "optimizer_class": [torch.optim],
+    }[kind]
+    for namespace in namespaces:
+        value = getattr(namespace, name, None)
+        if isinstance(value, type):
+            return value
+    raise ValueError(
+        f"policy_kwargs.{kind}: {name!r} is not a class in {[n.__name__ for n in namespaces]}"
+    )
+
+
+def policy_kwargs_from_config(policy_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``policy_kwargs`` with class names replaced by classes."""
+    resolved = dict(policy_kwargs)
+    for key in ("features_extractor_class", "activation_fn", "optimizer_class"):
+        if key in resolved:
+            resolved[key] = _resolve_class(resolved[key], key)
+    return resolved
+
+
+def sb3_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The SB3 constructor keyword arguments of a run config (without env and policy)."""
+    hyperparams = dict(config["hyperparams"])
+    kwargs = {key: value for key, value in hyperparams.items() if key not in RUN_KEYS}
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = policy_kwargs_from_config(kwargs["policy_kwargs"])
+    return kwargs
+
+
+def make_train_env(config: Mapping[str, Any], run_path: str | os.PathLike[str] | None) -> Any:
+    """The training environment: ``n_envs`` copies seeded from the run's seed, with Monitor
+    CSVs under ``monitor/`` and VecNormalize when the config asks for it."""
+    from lrpg.envs import make_vec_env
+
+    hyperparams = config["hyperparams"]
+    monitor_dir = None if run_path is None else str(Path(run_path) / MONITOR_DIR)
+    return make_vec_env(
+        config["env_id"],
+        n_envs=hyperparams.get("n_envs", 1),
+        seed=config["seed"],
+        normalize=hyperparams.get("normalize", False),
+        monitor_dir=monitor_dir,
+    )
+
+
+def build_model(
+    config: Mapping[str, Any], env: Any, tensorboard_log: str | None = None, verbose: int = 0
+) -> Any:
+    """Instantiate the run's algorithm on ``env`` (the table's hyperparameters, the method's
+    robustness settings, the run's seed)."""
+    spec = get_method(config["method"])
+    cls = spec.algorithm_class()
+    return cls(
+        config["hyperparams"].get("policy", "MlpPolicy"),
+        env,
+        seed=config["seed"],
+        verbose=verbose,
+        tensorboard_log=tensorboard_log,
+        device="cpu",
+        **sb3_kwargs(config),
+        **spec.algorithm_kwargs(config["method_options"], config["noise"]),
+    )
+
+
+def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> float:
+    """Train the run's agent and save model.zip (+ vecnormalize.pkl) atomically.
+
+    The SB3 logger writes ``progress.csv`` and TensorBoard files into the run directory.
+    :returns: the training time in seconds.
+    """
+    import torch
+    from stable_baselines3.common.logger import Logger, make_output_format
+
+    torch.set_num_threads(1)
+    env = make_train_env(config, run.path)
+    try:
+        model = build_model(config, env)
+        model.set_logger(
+            Logger(
+                str(run.path),
+                [
+                    make_output_format("csv", str(run.path)),
+                    make_output_format("tensorboard", str(run.path / TENSORBOARD_DIR)),
+                ],
+            )
+        )
+        start = time.perf_counter()
+        model.learn(total_timesteps=config["hyperparams"]["n_timesteps"], progress_bar=progress)
+        elapsed = time.perf_counter() - start
+        atomic_save(run.model_path, lambda path: model.save(path))
+        if config["hyperparams"].get("normalize"):
+            atomic_save(run.vecnormalize_path, lambda path: env.save(str(path)))
+        model.logger.close()
+    finally:
+        env.close()
+    return elapsed
+
+
+def load_model(config: Mapping[str, Any], run: RunDir) -> Any:
+    """Load a run's trained model (on CPU) with its method's class."""
+    cls = get_method(config["method"]).algorithm_class()
+    return cls.load(str(run.model_path), device="cpu")
+
+
+def execute_run(
+    config: Mapping[str, Any], run_path: str | os.PathLike[str], progress: bool = False
+) -> dict[str, Any]:
+    """Train (unless trained) and evaluate (unless done) one run; return a status summary.
+
+    Safe to call again after a crash at any point: only complete files are ever in place, and
+    the ``DONE`` marker is written last.
+    """
+    from lrpg.experiments.protocol import evaluate_agent
+
+    run = RunDir(run_path)
+    state = run.claim(config)
+    summary: dict[str, Any] = {"run": str(run.path), "resumed_from": state}
+    if state == "done":
+        return {**summary, "status": "skipped"}
+    if state == "new":
+        summary["train_seconds"] = train(config, run, progress=progress)
+        run.mark(TRAINED_MARKER, {"train_seconds": summary["train_seconds"]})
+    import torch
+
+    torch.set_num_threads(1)
+    model = load_model(config, run)
+    start = time.perf_counter()
+    evaluation = evaluate_agent(model, config, run.path, progress=progress)
+    summary["eval_seconds"] = time.perf_counter() - start
+    atomic_write_json(run.evaluation_path, evaluation)
+    run.mark(DONE_MARKER, {"eval_seconds": summary["eval_seconds"]})
+    return {**summary, "status": "completed"}
+
+
+__all__ = ["build_model", "execute_run", "load_model", "sb3_kwargs", "train"]
