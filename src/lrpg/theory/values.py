@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.sparse import csr_array
 from scipy.sparse.csgraph import connected_components
 
 from lrpg.theory.domdp import DOMDP, FloatArray, check_kernel, check_policy
@@ -132,7 +133,12 @@ def closed_classes(matrix: FloatArray, atol: float = EDGE_ATOL) -> list[FloatArr
     index arrays, ordered by their smallest state.
     """
     graph = np.asarray(matrix) > atol
-    n_components, labels = connected_components(graph, directed=True, connection="strong")
+    if graph.all():
+        return [np.arange(graph.shape[0])]
+    # a sparse input skips csgraph's slow masked-array validation of dense graphs
+    n_components, labels = connected_components(
+        csr_array(graph), directed=True, connection="strong"
+    )
     classes = []
     for component in range(n_components):
         members = np.flatnonzero(labels == component)
