@@ -11,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
-from lrpg.algorithms.sac import LRSAC, robust_generator
+from lrpg.algorithms.sac import LRSAC
 from lrpg.disturbances import UniformNoise
 from lrpg.disturbances.base import Perturbation
 from lrpg.lexicographic import LexicographicConfig
@@ -70,9 +70,10 @@ def test_robust_term_changes_the_actor_only_after_the_warmup() -> None:
         **SMALL,
     ).learn(total, callback=ours_trace)
     # train() runs after the step that brings num_timesteps to t, so the parameters recorded at t
-    # were produced by gradient steps taken at num_timesteps < t.
+    # were produced by gradient steps taken at num_timesteps < t; the first robust update is the
+    # one at num_timesteps = switch + 1 (the warm-up is num_timesteps <= warmup * total).
     switch = int(warmup * total)
-    for t in range(1, switch + 1):
+    for t in range(1, switch + 2):
         assert th.equal(upstream_trace.trace[t], ours_trace.trace[t]), t
     assert not th.equal(upstream_trace.trace[switch + 2], ours_trace.trace[switch + 2])
     # the critic is fitted the same way, but it now sees a different actor: everything diverges
@@ -80,22 +81,19 @@ def test_robust_term_changes_the_actor_only_after_the_warmup() -> None:
 
 
 def test_robust_term_with_warmup_one_is_sac_bit_for_bit() -> None:
-    upstream_trace, ours_trace = ActorTrace(), ActorTrace()
-    SAC("MlpPolicy", "Pendulum-v1", **SMALL).learn(200, callback=upstream_trace)
+    upstream = SAC("MlpPolicy", "Pendulum-v1", **SMALL).learn(200)
     ours = LRSAC(
         "MlpPolicy",
         "Pendulum-v1",
         robustness=KT(UniformNoise(0.5)),
         lexicographic={"warmup_fraction": 1.0},
         **SMALL,
-    ).learn(200, callback=ours_trace)
-    # every update before the last step is SAC's (the one at num_timesteps == total is active)
-    assert upstream_trace.trace.keys() == ours_trace.trace.keys()
-    for t in upstream_trace.trace:
-        assert th.equal(upstream_trace.trace[t], ours_trace.trace[t]), t
-    # the K1 window filled during the warm-up and lambda moved only at that last update
+    ).learn(200)
+    _assert_same_params(upstream, ours)
+    # the K1 window filled during the warm-up; lambda never moved
     assert len(ours.lexicographic_state.history) == 25
-    assert ours.lexicographic_state.n_updates == 1
+    assert ours.lexicographic_state.n_updates == 0
+    assert ours.lexicographic_state.lam == 0.0
 
 
 def _k_t(model, kernel: Perturbation, n: int = 256) -> float:
@@ -189,9 +187,9 @@ def test_save_load_predict_and_lexicographic_state(tmp_path) -> None:
     assert loaded.lexicographic == model.lexicographic
     assert isinstance(loaded.robustness, KT)
     assert loaded.robustness.target == "clean" and loaded.robustness.kernel.bound == 0.5
-    assert th.equal(
-        th.rand(5, generator=loaded.robust_generator), th.rand(5, generator=model.robust_generator)
-    )
+    # the noise generator is not saved: it is rebuilt from the seed
+    fresh = th.Generator().manual_seed(SMALL["seed"])
+    assert th.equal(th.rand(5, generator=loaded._lrpg_generator), th.rand(5, generator=fresh))
     loaded.set_env(make_vec_env("Pendulum-v1", n_envs=1, seed=0))
     loaded.learn(60, reset_num_timesteps=False)  # training goes on after loading
 
@@ -219,17 +217,6 @@ def test_vecnormalize_and_progress_bar() -> None:
     assert kernel.calls == model._n_updates > 0
     # the kernel saw the normalised observations (clipped at 0.5), not MountainCar's raw ones
     assert 0.0 < kernel.max_abs <= 0.5
-
-
-def test_generator_is_seeded_from_the_model_seed_and_not_the_global_stream() -> None:
-    before = th.get_rng_state()
-    a, b = robust_generator(3, "cpu"), robust_generator(3, "cpu")
-    assert th.equal(th.get_rng_state(), before)
-    assert th.equal(th.rand(4, generator=a), th.rand(4, generator=b))
-    assert not th.equal(
-        th.rand(4, generator=robust_generator(4, "cpu")),
-        th.rand(4, generator=robust_generator(3, "cpu")),
-    )
 
 
 def test_rejects_kd_and_unknown_settings() -> None:

@@ -41,32 +41,11 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import SACPolicy
 from torch.nn import functional as F
 
-from lrpg.lexicographic import LexicographicConfig, LexicographicState
+from lrpg.algorithms._lrpg import LexicographicMixin
+from lrpg.lexicographic import LexicographicConfig
 from lrpg.objectives import KT
 
 SelfLRSAC = TypeVar("SelfLRSAC", bound="LRSAC")
-
-#: Mixed into the model seed to derive the seed of the robust term's noise generator, so that the
-#: kernel's draws are reproducible yet not the same stream as SB3's global torch generator.
-_GENERATOR_SALT = 0x4C525047  # "LRPG"
-
-
-def robust_generator(seed: int | None, device: th.device | str) -> th.Generator:
-    """A ``torch.Generator`` for the kernel's noise, derived from the model seed.
-
-    Drawing the noise from a private generator keeps the global torch stream -- which SB3 uses
-    for exploration and replay sampling -- exactly as in the upstream algorithm, so enabling the
-    robust term changes nothing but the loss. ``seed=None`` gives a non-deterministic seed.
-    """
-    generator = th.Generator(device=device)
-    if seed is None:
-        generator.seed()
-    else:
-        state = np.random.SeedSequence([int(seed) % 2**32, _GENERATOR_SALT]).generate_state(
-            2, dtype=np.uint32
-        )
-        generator.manual_seed(int(state[0]) << 32 | int(state[1]))
-    return generator
 
 
 def check_robustness(robustness: Any) -> KT | None:
@@ -79,7 +58,7 @@ def check_robustness(robustness: Any) -> KT | None:
     )
 
 
-class LRSAC(SAC):
+class LRSAC(LexicographicMixin, SAC):
     """Lexicographically Robust SAC (LR-SAC, the paper's Algorithm 1 applied to SAC).
 
     "Bounded Robustness in Reinforcement Learning via Lexicographic Objectives", L4DC 2024,
@@ -93,8 +72,9 @@ class LRSAC(SAC):
         or a dict of its fields): weights beta, step eta, tolerance, K1 window, warm-up fraction,
         K1 estimate and weighting.
 
-    The PB-LRL state (lambda, the K1 window) is ``self.lexicographic_state``; it and the noise
-    generator are saved with the model.
+    The PB-LRL state (lambda, the K1 window) is ``self.lexicographic_state`` and is saved with
+    the model; the noise generator is rebuilt from ``seed`` (the machinery shared with LR-A2C and
+    LR-PPO, :class:`lrpg.algorithms._lrpg.LexicographicMixin`).
     """
 
     policy: SACPolicy
@@ -133,10 +113,7 @@ class LRSAC(SAC):
         _init_setup_model: bool = True,
     ):
         # Set before SAC.__init__, which calls _setup_model(); SB3's load() overwrites them.
-        self.robustness = check_robustness(robustness)
-        self.lexicographic = LexicographicConfig.from_value(lexicographic)
-        self.lexicographic_state = LexicographicState(self.lexicographic)
-        self.robust_generator: th.Generator | None = None
+        self._init_lrpg(check_robustness(robustness), lexicographic)
         self._k1_episode_num = 0  # episodes seen by the last "return" K1 estimate
         super().__init__(
             policy,
@@ -171,14 +148,7 @@ class LRSAC(SAC):
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        if self.robustness is not None and self.robust_generator is None:
-            self.robust_generator = robust_generator(self.seed, self.device)
-
-    def robust_active(self) -> bool:
-        """Whether the robust term is on: robustness is set and the warm-up is over."""
-        return self.robustness is not None and self.lexicographic_state.robust_active(
-            self.num_timesteps, self._total_timesteps
-        )
+        self._setup_lrpg()
 
     def _return_k1(self) -> float | None:
         """Mean return of the recent episodes, when an episode ended since the last estimate."""
@@ -203,17 +173,15 @@ class LRSAC(SAC):
 
         # --- LRPG ---
         lrpg = self.robustness is not None
-        active = self.robust_active()
+        active = self.robust_active
         state = self.lexicographic_state
-        use_surrogate = state.config.k1_estimate == "surrogate"
-        k1_values: list[float] = []
-        robust_losses: list[float] = []
-        robust_weights: list[float] = []
+        use_surrogate = self.lexicographic.k1_estimate == "surrogate"
+        self._lrpg_logs = {}
         if lrpg and not use_surrogate:
             k1_return = self._return_k1()
             if k1_return is not None:
                 state.step(k1_return, active=active)
-                k1_values.append(k1_return)
+                self._log("k1", k1_return)
         # --- end LRPG ---
 
         for gradient_step in range(gradient_steps):
@@ -295,20 +263,21 @@ class LRSAC(SAC):
             actor_losses.append(actor_loss.item())
 
             # --- LRPG ---
-            # Eq. 8: one step on w1 * actor loss + w2 * K_T, then the lambda step of eq. 1.
+            # Eq. 8: one step on w1 * actor loss + w2 * K_T (weights from lambda before this
+            # step), and the lambda step of eq. 1 with K1 = -actor loss.
             if lrpg:
+                k1_weight, robust_weight = state.weights()
+                if use_surrogate:
+                    state.step(-actor_losses[-1], active=active)
+                    self._log("k1", -actor_losses[-1])
                 if active:
                     assert self.robustness is not None
                     robust = self.robustness.loss(
-                        self.actor, replay_data.observations, generator=self.robust_generator
+                        self.actor, replay_data.observations, generator=self._lrpg_generator
                     )
-                    w_k1, w_robust = state.weights()
-                    actor_loss = w_k1 * actor_loss + w_robust * robust.loss
-                    robust_losses.append(robust.value)
-                    robust_weights.append(w_robust)
-                if use_surrogate:
-                    state.step(-actor_losses[-1], active=active)
-                    k1_values.append(-actor_losses[-1])
+                    actor_loss = k1_weight * actor_loss + robust_weight * robust.loss
+                    self._log("robust_loss", robust.value)
+                self._log("robust_weight", robust_weight if active else 0.0)
             # --- end LRPG ---
 
             # Optimize the actor
@@ -330,27 +299,7 @@ class LRSAC(SAC):
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         if len(ent_coef_losses) > 0:
             self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
-        # --- LRPG ---
-        if lrpg:
-            self._record_lexicographic(k1_values, robust_losses, robust_weights)
-        # --- end LRPG ---
-
-    def _record_lexicographic(
-        self, k1_values: list[float], robust_losses: list[float], robust_weights: list[float]
-    ) -> None:
-        """Log the PB-LRL state under ``train/`` (the keys shared by every LR algorithm)."""
-        state = self.lexicographic_state
-        self.logger.record("train/lambda", state.lam)
-        if k1_values:
-            self.logger.record("train/k1", float(np.mean(k1_values)))
-        if state.k1_hat is not None:
-            self.logger.record("train/k1_hat", state.k1_hat)
-        self.logger.record(
-            "train/robust_loss", float(np.mean(robust_losses)) if robust_losses else 0.0
-        )
-        self.logger.record(
-            "train/robust_weight", float(np.mean(robust_weights)) if robust_weights else 0.0
-        )
+        self._lrpg_record_logs()  # --- LRPG ---
 
     def learn(
         self: SelfLRSAC,
