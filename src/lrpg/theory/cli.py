@@ -142,13 +142,18 @@ def run(args: argparse.Namespace) -> int:
         "LRPG keeps J >= J* - epsilon (Problem 1).\n"
     )
     example2_mdp = examples.appendix_a("example2", gamma=args.gamma)
+    non_constant = np.array([[0.9, 0.1], [0.3, 0.7]])
     cases: list[tuple[str, DOMDP, list[tuple[str, FloatArray]]]] = [
         (
-            "Appendix A, Example 1, R1 (every policy max. robust)",
+            "Appendix A, Example 1, R1 (Pi_D = Pi_0 = Pi: every policy max. robust)",
             examples.appendix_a("R1", gamma=args.gamma),
-            [],
+            [("non-constant pi", non_constant)],
         ),
-        ("Appendix A, Example 1, R2", examples.appendix_a("R2", gamma=args.gamma), []),
+        (
+            "Appendix A, Example 1, R2 (non-constant policies are not max. robust)",
+            examples.appendix_a("R2", gamma=args.gamma),
+            [("non-constant pi", non_constant)],
+        ),
         (
             "Appendix A, Example 2 (Pi_D strictly inside Pi_0)",
             example2_mdp,
