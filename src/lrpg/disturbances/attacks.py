@@ -123,8 +123,10 @@ class _GradientAttack(_BallAttack):
         method: str = "sgld",
         step_size: float | None = None,
         noise: float = 0.1,
+        restarts: int = 1,
     ) -> None:
         super().__init__(eps, norm)
+        self.restarts = check_positive_int("restarts", restarts)
         self.steps = check_positive_int("steps", steps)
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
@@ -166,9 +168,18 @@ class _GradientAttack(_BallAttack):
         for m in modules:
             m.training = False
         try:
+            if self.restarts > 1:  # every restart is one more copy of the batch
+                x_all = x.repeat((self.restarts,) + (1,) * (x.dim() - 1))
+            else:
+                x_all = x
             with torch.no_grad():
-                objective = self._objective(policy, x)
-            return self._ascend(x, objective, generator)
+                objective = self._objective(policy, x_all)
+            views, values = self._ascend(x_all, objective, generator)
+            if self.restarts == 1:
+                return views
+            best = values.reshape(self.restarts, -1).argmax(dim=0)
+            views = views.reshape((self.restarts,) + tuple(x.shape))
+            return views[best, torch.arange(x.shape[0], device=x.device)]
         finally:
             for m, mode in zip(modules, modes, strict=True):
                 m.training = mode
@@ -178,7 +189,8 @@ class _GradientAttack(_BallAttack):
         x: torch.Tensor,
         objective: Callable[[torch.Tensor], torch.Tensor],
         generator: torch.Generator | None,
-    ) -> torch.Tensor:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return the best view per sample and its objective value."""
         delta = self.random_delta(x, generator)
         best_delta = delta.clone()
         best_value = torch.full((x.shape[0],), -torch.inf, dtype=x.dtype, device=x.device)
@@ -199,7 +211,7 @@ class _GradientAttack(_BallAttack):
                 grad = grad / rms.clamp_min(1e-30)
                 grad = grad + self.noise / (i + 2) * sample_like("normal", grad, generator)
             delta = self.project(delta + self.step_size * self._direction(grad))
-        return (x + best_delta).detach()
+        return (x + best_delta).detach(), best_value
 
     def _repr_args(self) -> str:
         return (
@@ -214,17 +226,25 @@ class KLAttack(_GradientAttack):
     The solver starts from a uniform draw in the ball and takes ``steps`` steps of size
     ``step_size`` along the unit-norm ascent direction (sign of the gradient for Linf, the
     normalised gradient for L2), projecting back onto the ball after each step. With
-    ``method="sgld"`` Gaussian noise of std ``sqrt(2 * step_size * temperature) / (i + 2)`` is
-    added to the gradient at step ``i``, as in SA-PPO's ``get_state_kl_bound_sgld`` (temperature
-    1e-5 there too); it moves the iterate where the gradient vanishes. ``method="pgd"`` omits
-    it. The best iterate per sample is returned.
+    ``method="sgld"`` (SA-PPO's ``get_state_kl_bound_sgld``, Zhang et al. 2020) Gaussian noise
+    of std ``noise / (i + 2)`` is added at step ``i`` to the gradient (normalised, see below)
+    before the step direction is taken; it moves the iterate where the gradient vanishes.
+    ``method="pgd"`` omits it. The best iterate per sample is returned; with ``restarts > 1`` the ascent runs from that
+    many random starts (batched) and the best end point is kept.
 
     :param eps: radius of the ball (the paper uses 0.5, 1 and 2, L2).
     :param norm: ``"l2"`` (the paper) or ``"linf"`` (the authors' code).
     :param steps: gradient steps (10 as in SA-PPO).
     :param method: ``"sgld"`` or ``"pgd"``.
     :param step_size: defaults to ``2.5 * eps / steps`` (the usual PGD choice, Madry et al. 2018).
-    :param temperature: SGLD noise temperature.
+    :param noise: SGLD noise relative to the gradient (see below).
+    :param restarts: number of random starts (1 as in SA-PPO).
+
+    SGLD noise: SA-PPO adds noise of a fixed absolute size to the raw gradient, which drowns
+    the gradient whenever the KL is small (a nearly uniform policy, small eps) and turns the
+    attack into a random walk. We add it to the gradient normalised to unit RMS per sample, so
+    ``noise`` is a scale-free ratio; a zero gradient (e.g. at ``x~ = x``, where the KL has its
+    minimum) still yields a random step.
     """
 
     def _objective(self, policy: Any, x: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:

@@ -1,0 +1,55 @@
+"""The paper's presets (Appendix C)."""
+
+from __future__ import annotations
+
+import pytest
+
+from lrpg.disturbances import (
+    GaussianNoise,
+    KLAttack,
+    UniformNoise,
+    design_kernel,
+    evaluation_protocol,
+)
+
+
+@pytest.mark.parametrize(
+    "env_id, bound",
+    [
+        ("MiniGrid-LavaGapS6-v0", 2.0),
+        ("MiniGrid-Dynamic-Obstacles-6x6-v0", 2.0),
+        ("MiniGrid-LavaCrossingS9N1-v0", 1.5),
+        ("MountainCarContinuous-v0", 0.1),
+        ("LunarLanderContinuous", 0.1),
+        ("BipedalWalker-v3", 0.05),
+    ],
+)
+def test_uniform_bounds_per_environment(env_id: str, bound: float) -> None:
+    kernel = design_kernel(env_id, "uniform")
+    assert isinstance(kernel, UniformNoise) and kernel.bound == bound
+    gaussian = design_kernel(env_id, "gaussian")
+    assert isinstance(gaussian, GaussianNoise) and gaussian.std == 0.5
+
+
+def test_minigrid_protocol_has_the_adversarial_rows_of_table_4() -> None:
+    protocol = evaluation_protocol("MiniGrid-LavaGapS6-v0")
+    assert list(protocol) == ["clean", "T1", "T2", "T_adv_0.5", "T_adv_1", "T_adv_2"]
+    assert protocol["clean"] is None
+    attacks = [protocol[k] for k in ("T_adv_0.5", "T_adv_1", "T_adv_2")]
+    assert all(isinstance(a, KLAttack) and a.norm == "l2" and a.method == "sgld" for a in attacks)
+    assert [a.eps for a in attacks] == [0.5, 1.0, 2.0]
+
+
+def test_continuous_protocol_has_no_attacks_unless_asked() -> None:
+    assert list(evaluation_protocol("BipedalWalker-v3")) == ["clean", "T1", "T2"]
+    protocol = evaluation_protocol(
+        "BipedalWalker-v3", adversarial=True, attack_kwargs={"norm": "linf"}
+    )
+    assert protocol["T_adv_1"].norm == "linf"
+
+
+def test_unknown_environment_or_kind_raises() -> None:
+    with pytest.raises(ValueError, match="CartPole"):
+        evaluation_protocol("CartPole-v1")
+    with pytest.raises(ValueError, match="kind"):
+        design_kernel("MiniGrid-LavaGapS6-v0", "laplace")
