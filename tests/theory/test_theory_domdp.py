@@ -154,3 +154,12 @@ def test_example_constructors_validate_arguments() -> None:
 def test_theory_does_not_import_torch() -> None:
     code = "import sys, lrpg.theory, lrpg.theory.cli; assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_package_docstring_example_runs() -> None:
+    import doctest
+
+    import lrpg.theory
+
+    result = doctest.testmod(lrpg.theory)
+    assert result.attempted >= 3 and result.failed == 0

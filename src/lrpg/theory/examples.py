@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from lrpg.theory.domdp import DOMDP, FloatArray, check_policy
+from lrpg.theory.domdp import DOMDP, FloatArray, check_kernel, check_policy
 from lrpg.theory.values import occupancy
 
 AppendixReward = Literal["R1", "R2", "example2"]
@@ -84,7 +84,7 @@ def separating_reward(
     if not np.isfinite(c) or c == 0:
         raise ValueError(f"c = {c}: expected a finite non-zero reward magnitude")
     policy = check_policy(pi, mdp.n_states, mdp.n_actions)
-    kernel = mdp.T if T is None else np.asarray(T, dtype=np.float64)
+    kernel = mdp.T if T is None else check_kernel(T, mdp.n_states)
     disturbed = kernel @ policy
     difference = occupancy(mdp, policy) - occupancy(mdp, disturbed)
     x_star, u_star = np.unravel_index(int(np.argmax(np.abs(difference))), difference.shape)

@@ -173,6 +173,8 @@ def tabular_lrpg(
     :param k1_hat: reference ``K1(theta')``; defaults to the exact ``J*``.
     :param pi0: initial policy; defaults to uniform.
     :param lam0: initial Lagrange multiplier (>= 0).
+    :raises ValueError: on a bad argument, or when an iterate's chain ``P_pi`` has several
+        closed classes (Assumption 2 fails, so ``mu_pi`` in eq. 6-7 is not defined).
     """
     values = {"epsilon": epsilon, "learning_rate": learning_rate, "eta": eta, "lam0": lam0}
     values |= {"beta1": beta1, "beta2": beta2}
