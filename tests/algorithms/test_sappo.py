@@ -1,0 +1,197 @@
+"""SA-PPO: bit-for-bit PPO with kappa = 0 or before the warm-up, the eps ramp, lower KL under
+attack than PPO, save/load, VecNormalize and the progress bar."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from lrpg.algorithms.sappo import SAPPO, default_attack_eps
+from lrpg.disturbances import KLAttack, policy_kl
+from lrpg.envs import make_vec_env as lrpg_make_vec_env
+from lrpg.toy_envs import LavaCorridor
+
+SMALL = dict(
+    n_steps=64,
+    batch_size=64,
+    n_epochs=2,
+    policy_kwargs=dict(net_arch=[16, 16]),
+    seed=1,
+    device="cpu",
+)
+
+
+def _state(model) -> dict[str, th.Tensor]:
+    return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
+
+
+def _assert_same_params(a, b) -> None:
+    sa, sb = _state(a), _state(b)
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        assert th.equal(sa[key], sb[key]), key
+
+
+class RolloutTrace(BaseCallback):
+    """Parameters at the start of every rollout, i.e. after each train() call."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.trace: list[th.Tensor] = []
+
+    def _on_rollout_start(self) -> None:
+        self.trace.append(th.cat([p.detach().flatten() for p in self.model.policy.parameters()]))
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def _cartpole(n_envs: int = 2):
+    return make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
+
+
+def test_kappa_zero_is_ppo_bit_for_bit() -> None:
+    upstream = PPO("MlpPolicy", _cartpole(), **SMALL).learn(512)
+    ours = SAPPO(
+        "MlpPolicy", _cartpole(), kappa=0.0, attack_eps=0.5, warmup_fraction=0.0, **SMALL
+    ).learn(512)
+    _assert_same_params(upstream, ours)
+
+
+def test_regulariser_changes_the_parameters_only_after_the_warmup() -> None:
+    # 4 rollouts of 128 steps; the warm-up covers num_timesteps <= 256, i.e. the first two updates
+    upstream_trace, ours_trace = RolloutTrace(), RolloutTrace()
+    PPO("MlpPolicy", _cartpole(), **SMALL).learn(512, callback=upstream_trace)
+    ours = SAPPO("MlpPolicy", _cartpole(), kappa=1.0, attack_eps=0.5, warmup_fraction=0.5, **SMALL)
+    ours.learn(512, callback=ours_trace)
+    assert len(upstream_trace.trace) == len(ours_trace.trace) == 4
+    for before in range(3):  # the initial parameters and those after the two warm-up updates
+        assert th.equal(upstream_trace.trace[before], ours_trace.trace[before]), before
+    assert not th.equal(upstream_trace.trace[3], ours_trace.trace[3])
+    assert ours.logger.name_to_value["train/sa_weight"] == 1.0
+    assert ours.logger.name_to_value["train/sa_kl"] > 0.0
+
+
+def test_warmup_one_is_ppo_bit_for_bit() -> None:
+    upstream = PPO("MlpPolicy", _cartpole(), **SMALL).learn(256)
+    ours = SAPPO(
+        "MlpPolicy", _cartpole(), kappa=2.0, attack_eps=0.5, warmup_fraction=1.0, **SMALL
+    ).learn(256)
+    _assert_same_params(upstream, ours)
+
+
+def test_eps_ramp_is_linear_after_the_warmup() -> None:
+    model = SAPPO(
+        "MlpPolicy",
+        _cartpole(),
+        attack_eps=2.0,
+        warmup_fraction=0.25,
+        eps_ramp_fraction=0.5,
+        **SMALL,
+    )
+    model._total_timesteps = 1000
+    expected = {0: 0.0, 250: 0.0, 375: 0.5, 500: 1.0, 750: 2.0, 1000: 2.0}
+    for t, eps in expected.items():
+        model.num_timesteps = t
+        assert model.current_attack_eps() == pytest.approx(eps), t
+    assert model.make_attack().eps == pytest.approx(2.0)
+    no_ramp = SAPPO("MlpPolicy", _cartpole(), attack_eps=2.0, **SMALL)
+    no_ramp._total_timesteps, no_ramp.num_timesteps = 1000, 0
+    assert no_ramp.current_attack_eps() == 2.0
+
+
+def _kl_under_attack(model, eps: float) -> float:
+    """Mean KL(pi(x) || pi(x_adv)) over the corridor's cells, for a fixed attack draw."""
+    n_cells = model.observation_space.shape[0]
+    obs = th.as_tensor(np.eye(n_cells, dtype=np.float32)[:-1])  # every cell but the goal
+    x_adv = KLAttack(eps, steps=10).perturb(
+        obs, policy=model.policy, generator=th.Generator().manual_seed(1)
+    )
+    with th.no_grad():
+        return policy_kl(model.policy, obs, x_adv).mean().item()
+
+
+def test_sappo_lowers_the_kl_under_attack_compared_with_ppo() -> None:
+    """Pass bar: after 4000 steps on LavaCorridor (one-hot positions, eps = 0.5, L2 SGLD attack),
+    SA-PPO's KL under attack is below half of PPO's (measured: 0.14 against 0.94)."""
+    kwargs = dict(
+        SMALL, n_epochs=4, learning_rate=3e-3, policy_kwargs=dict(net_arch=[32, 32]), seed=0
+    )
+    ppo = PPO("MlpPolicy", make_vec_env(LavaCorridor, n_envs=4, seed=0), **kwargs).learn(4000)
+    sappo = SAPPO(
+        "MlpPolicy",
+        make_vec_env(LavaCorridor, n_envs=4, seed=0),
+        kappa=1.0,
+        attack_eps=0.5,
+        **kwargs,
+    ).learn(4000)
+    assert _kl_under_attack(sappo, 0.5) < 0.5 * _kl_under_attack(ppo, 0.5)
+
+
+def test_save_load_predict_and_settings(tmp_path) -> None:
+    model = SAPPO(
+        "MlpPolicy",
+        _cartpole(),
+        kappa=0.1,
+        attack_eps=0.3,
+        attack_steps=3,
+        attack_norm="linf",
+        attack_method="pgd",
+        warmup_fraction=0.0,
+        eps_ramp_fraction=0.2,
+        **SMALL,
+    ).learn(128)
+    path = tmp_path / "sappo.zip"
+    model.save(path)
+    loaded = SAPPO.load(path, device="cpu")
+    obs = np.random.default_rng(0).normal(size=(32, 4)).astype(np.float32)
+    np.testing.assert_array_equal(
+        model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+    )
+    _assert_same_params(model, loaded)
+    for name in (
+        "kappa",
+        "attack_eps",
+        "attack_steps",
+        "attack_norm",
+        "attack_method",
+        "eps_ramp_fraction",
+    ):
+        assert getattr(loaded, name) == getattr(model, name), name
+    assert loaded.warmup_fraction == 0.0
+    loaded.set_env(_cartpole())
+    loaded.learn(128, reset_num_timesteps=False)
+    assert loaded.logger.name_to_value["train/sa_weight"] == 0.1
+
+
+def test_vecnormalize_progress_bar_and_the_paper_noise_bound() -> None:
+    venv = VecNormalize(_cartpole(), norm_reward=False)
+    model = SAPPO("MlpPolicy", venv, kappa=1.0, attack_eps=0.2, warmup_fraction=0.0, **SMALL)
+    model.learn(128, progress_bar=True)
+    assert model.logger.name_to_value["train/sa_eps"] == pytest.approx(0.2)
+    # attack_eps=None: the paper's uniform bound of the environment (LavaGap: 2)
+    lavagap = lrpg_make_vec_env("MiniGrid-LavaGapS6-v0", n_envs=1)
+    assert default_attack_eps(lavagap) == 2.0
+    with pytest.raises(ValueError, match="attack_eps"):
+        SAPPO("MlpPolicy", _cartpole(), **SMALL)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(kappa=-1.0), "kappa"),
+        (dict(attack_eps=0.0), "attack_eps"),
+        (dict(attack_eps=1.0, eps_ramp_fraction=1.5), "eps_ramp_fraction"),
+        (dict(attack_eps=1.0, attack_norm="l3"), "norm"),
+        (dict(attack_eps=1.0, attack_method="fgsm"), "method"),
+        (dict(attack_eps=1.0, warmup_fraction=2.0), "warmup_fraction"),
+    ],
+)
+def test_rejects_bad_settings(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        SAPPO("MlpPolicy", _cartpole(), **kwargs, **SMALL)
