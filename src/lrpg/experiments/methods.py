@@ -101,7 +101,7 @@ class MethodSpec:
                 )
             try:
                 LexicographicConfig.from_value(dict(options["lexicographic"]))
-            except TypeError as error:
+            except (TypeError, ValueError) as error:
                 raise ValueError(
                     f"method_options.lexicographic of {self.name!r}: {error}"
                 ) from None

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -161,12 +162,15 @@ def _interval(
 
     func = {"iqm": metrics.aggregate_iqm, "mean": metrics.aggregate_mean}[aggregate]
     scores = {"x": np.asarray(values, dtype=float).reshape(-1, 1)}
-    point, interval = library.get_interval_estimates(
-        scores,
-        lambda s: np.array([func(s)]),
-        reps=reps,
-        random_state=np.random.RandomState(seed),
-    )
+    with warnings.catch_warnings():
+        # arch warns that rliable's random_state= will change meaning; the draws are the same
+        warnings.filterwarnings("ignore", category=FutureWarning, module="arch")
+        point, interval = library.get_interval_estimates(
+            scores,
+            lambda s: np.array([func(s)]),
+            reps=reps,
+            random_state=np.random.RandomState(seed),
+        )
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
@@ -251,7 +255,8 @@ def _layout_grid(
             continue
         for condition in layout.conditions:
             entries_row = [index.get((env_id, column, condition)) for column in columns]
-            rows.append((env_id, condition, entries_row))
+            if any(entry is not None for entry in entries_row):
+                rows.append((env_id, condition, entries_row))
     return columns, rows
 
 

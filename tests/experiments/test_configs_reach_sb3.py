@@ -1,0 +1,151 @@
+"""The paper's tables reach the SB3 constructors with their exact values (Tables 3, 6 and the
+continuous-control PPO/SAC tables of Appendix C)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from lrpg.experiments.config import resolve_run_config
+from lrpg.experiments.train import build_model, make_train_env
+from lrpg.nets import MiniGridCNN
+
+LAVAGAP = "MiniGrid-LavaGapS6-v0"
+CROSSING = "MiniGrid-LavaCrossingS9N1-v0"
+DYNOBS = "MiniGrid-Dynamic-Obstacles-6x6-v0"
+
+
+def _built(method: str, env_id: str):
+    config = resolve_run_config(method, env_id, seed=0, preset="paper")
+    env = make_train_env(config, None)
+    model = build_model(config, env)
+    return config, model
+
+
+def _adam_eps(model) -> float:
+    optimizer = (
+        model.policy.optimizer if hasattr(model.policy, "optimizer") else model.actor.optimizer
+    )
+    assert isinstance(optimizer, torch.optim.Adam)
+    return optimizer.param_groups[0]["eps"]
+
+
+@pytest.mark.parametrize(
+    ("env_id", "expected"),
+    [
+        # Table 6: Parallel Envs, Steps, gamma, alpha, Grad. Clip, Ratio Clip, Gae, Rollout, Epochs, E. Coeff
+        (LAVAGAP, (8, 6_000_000, 0.95, 0.001, 1.0, 0.2, 0.95, 256, 10, 0.0)),
+        (CROSSING, (8, 2_000_000, 0.99, 0.001, 1.0, 0.2, 0.95, 512, 10, 0.1)),
+        (DYNOBS, (8, 800_000, 0.97, 0.001, 0.1, 0.2, 0.95, 256, 10, 0.01)),
+    ],
+)
+def test_table6_ppo_minigrid(env_id, expected):
+    config, model = _built("ppo", env_id)
+    n_envs, steps, gamma, lr, grad_clip, ratio_clip, gae, rollout, epochs, ent = expected
+    assert model.n_envs == n_envs
+    assert config["hyperparams"]["n_timesteps"] == steps
+    assert model.gamma == gamma
+    assert model.learning_rate == lr
+    assert model.max_grad_norm == grad_clip
+    assert model.clip_range(1.0) == ratio_clip
+    assert model.gae_lambda == gae
+    assert model.n_steps == rollout
+    assert model.n_epochs == epochs
+    assert model.ent_coef == ent
+    assert _adam_eps(model) == 1e-8  # epsilon(Adam)
+    assert isinstance(model.policy.features_extractor, MiniGridCNN)
+    assert model.policy.features_dim == 64
+    # linear actor and critic heads on the 64 shared features (Appendix C.1)
+    assert isinstance(model.policy.action_net, torch.nn.Linear)
+    assert model.policy.action_net.in_features == 64
+    assert model.policy.value_net.in_features == 64
+
+
+@pytest.mark.parametrize(
+    ("env_id", "expected"),
+    [
+        # Table 3: Parallel Envs, Steps, gamma, alpha, Grad. Clip, Gae, Rollout, E. Coeff, V. Coeff
+        (LAVAGAP, (16, 2_000_000, 0.99, 0.00176, 0.9, 0.95, 64, 0.01, 0.05)),
+        (CROSSING, (16, 2_000_000, 0.99, 0.00176, 0.9, 0.95, 64, 0.014, 0.05)),
+        (DYNOBS, (16, 8_000_000, 0.98, 0.00181, 0.5, 0.95, 64, 0.011, 0.88)),
+    ],
+)
+def test_table3_a2c_minigrid_with_adam(env_id, expected):
+    config, model = _built("a2c", env_id)
+    n_envs, steps, gamma, lr, grad_clip, gae, rollout, ent, vf = expected
+    assert model.n_envs == n_envs
+    assert config["hyperparams"]["n_timesteps"] == steps
+    assert (model.gamma, model.learning_rate, model.max_grad_norm) == (gamma, lr, grad_clip)
+    assert (model.gae_lambda, model.n_steps, model.ent_coef, model.vf_coef) == (
+        gae,
+        rollout,
+        ent,
+        vf,
+    )
+    assert _adam_eps(model) == 1e-8  # Adam, not SB3's default RMSprop
+
+
+@pytest.mark.parametrize(
+    ("env_id", "expected"),
+    [
+        # Parallel Envs, Steps, gamma, alpha, Grad. Clip, Ratio Clip, Gae, Epochs, E. Coeff
+        ("MountainCarContinuous-v0", (1, 20_000, 0.9999, 3e-4, 5.0, 0.2, 0.9, 10, 0.00429)),
+        ("LunarLanderContinuous", (16, 1_000_000, 0.999, 3e-4, 0.5, 0.2, 0.98, 4, 0.01)),
+        ("BipedalWalker-v3", (32, 5_000_000, 0.999, 3e-4, 0.5, 0.18, 0.95, 10, 0.0)),
+    ],
+)
+def test_ppo_continuous_table(env_id, expected):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    config, model = _built("ppo", env_id)
+    n_envs, steps, gamma, lr, grad_clip, ratio_clip, gae, epochs, ent = expected
+    assert model.n_envs == n_envs
+    assert config["hyperparams"]["n_timesteps"] == steps
+    assert (model.gamma, model.learning_rate, model.max_grad_norm) == (gamma, lr, grad_clip)
+    assert (model.clip_range(1.0), model.gae_lambda, model.n_epochs, model.ent_coef) == (
+        ratio_clip,
+        gae,
+        epochs,
+        ent,
+    )
+    assert model.n_steps == 2048  # no Rollout row: SB3's default
+    assert isinstance(model.get_env(), VecNormalize)
+    layers = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    assert [layer.out_features for layer in layers] == [64, 64]
+    assert model.policy.activation_fn is torch.nn.ReLU
+
+
+@pytest.mark.parametrize(
+    ("env_id", "expected"),
+    [
+        # Steps, gamma, alpha, tau, Train Freq., Grad. Steps, MLP Arch
+        ("MountainCarContinuous-v0", (50_000, 0.9999, 3e-4, 0.01, 32, 32, [64, 64])),
+        ("LunarLanderContinuous", (500_000, 0.99, 7.3e-4, 0.01, 1, 1, [400, 300])),
+        ("BipedalWalker-v3", (500_000, 0.98, 7.3e-4, 0.01, 64, 64, [400, 300])),
+    ],
+)
+def test_sac_continuous_table(env_id, expected):
+    config, model = _built("sac", env_id)
+    steps, gamma, lr, tau, train_freq, gradient_steps, arch = expected
+    assert config["hyperparams"]["n_timesteps"] == steps
+    assert (model.gamma, model.learning_rate, model.tau) == (gamma, lr, tau)
+    assert model.train_freq.frequency == train_freq
+    assert model.gradient_steps == gradient_steps
+    actor_layers = [m for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]
+    assert [layer.out_features for layer in actor_layers] == arch
+    critic_layers = [m for m in model.critic.q_networks[0] if isinstance(m, torch.nn.Linear)]
+    assert [layer.out_features for layer in critic_layers[:-1]] == arch
+
+
+def test_overrides_reach_the_constructor():
+    config = resolve_run_config(
+        "ppo",
+        LAVAGAP,
+        3,
+        "paper",
+        ["n_steps=128", "n_envs=2", "policy_kwargs.optimizer_kwargs.eps=1.0e-5"],
+    )
+    model = build_model(config, make_train_env(config, None))
+    assert (model.n_steps, model.n_envs, model.seed) == (128, 2, 3)
+    assert _adam_eps(model) == 1e-5
+    assert model.gamma == 0.95  # untouched keys keep the table's value

@@ -1,0 +1,122 @@
+"""The report's numbers equal a hand computation from the stored evaluation JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lrpg.experiments.config import resolve_run_config
+from lrpg.experiments.report import build_report, find_runs, load_episodes, summarize
+from lrpg.experiments.rundir import DONE_MARKER, RunDir, atomic_write_json, atomic_write_yaml
+from lrpg.experiments.runner import run_name
+
+LAVAGAP = "MiniGrid-LavaGapS6-v0"
+
+
+def fake_run(
+    sweep: Path, method: str, seed: int, returns: dict[str, list[float]], done: bool = True
+) -> Path:
+    """A run directory as a finished run leaves it, with hand-chosen episode returns."""
+    config = resolve_run_config(method, LAVAGAP, seed, "quick", ["protocol.conditions=[clean,T1]"])
+    run = RunDir(sweep / run_name(method, LAVAGAP, seed))
+    run.path.mkdir(parents=True)
+    atomic_write_yaml(run.config_path, config)
+    evaluation = {
+        "run": {k: config[k] for k in ("method", "algo", "env_id", "seed", "preset")},
+        "conditions": {c: {"returns": r, "lengths": [10] * len(r)} for c, r in returns.items()},
+    }
+    atomic_write_json(run.evaluation_path, evaluation)
+    if done:
+        run.mark(DONE_MARKER)
+    return run.path
+
+
+@pytest.fixture
+def sweep(tmp_path: Path) -> Path:
+    # agent means, clean: 0.85, 0.60, 0.95; T1: 0.40, 0.20, 0.80
+    fake_run(tmp_path, "ppo", 0, {"clean": [0.9, 0.8], "T1": [0.5, 0.3]})
+    fake_run(tmp_path, "ppo", 1, {"clean": [0.5, 0.7], "T1": [0.2, 0.2]})
+    fake_run(tmp_path, "ppo", 2, {"clean": [1.0, 0.9], "T1": [0.9, 0.7]})
+    # SA-PPO: kappa 1 is better without noise, kappa 2 under T1
+    fake_run(tmp_path, "sa_ppo_k1", 0, {"clean": [0.9, 0.9], "T1": [0.1, 0.1]})
+    fake_run(tmp_path, "sa_ppo_k2", 0, {"clean": [0.7, 0.7], "T1": [0.6, 0.6]})
+    # an unfinished run is never read
+    fake_run(tmp_path, "ppo", 3, {"clean": [-100.0, -100.0], "T1": [-100.0, -100.0]}, done=False)
+    return tmp_path
+
+
+def test_entries_equal_hand_computation(sweep: Path):
+    summary = summarize(load_episodes(find_runs([sweep])), reps=500, seed=0)
+    ppo = summary[summary["method"] == "ppo"].set_index("condition")
+    assert ppo.loc["clean", "n_agents"] == 3  # seed 3 has no DONE marker
+    assert ppo.loc["clean", "median"] == pytest.approx(0.85)
+    # std across agents (ddof=0) of 0.85, 0.60, 0.95: sqrt(((0.05)^2 + 0.2^2 + 0.15^2) / 3)
+    assert ppo.loc["clean", "std"] == pytest.approx(np.sqrt(0.065 / 3))
+    assert ppo.loc["T1", "median"] == pytest.approx(0.40)
+    assert ppo.loc["T1", "std"] == pytest.approx(np.std([0.4, 0.2, 0.8]))
+    # rho per agent = clean mean - T1 mean = 0.45, 0.40, 0.15; mean 1/3
+    assert ppo.loc["T1", "regret"] == pytest.approx(1.0 / 3.0)
+    assert ppo.loc["T1", "regret_low"] <= 1.0 / 3.0 <= ppo.loc["T1", "regret_high"]
+    assert (
+        0.15 - 1e-12 <= ppo.loc["T1", "regret_low"] and ppo.loc["T1", "regret_high"] <= 0.45 + 1e-12
+    )
+    assert ppo.loc["clean", "regret"] == 0.0
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    episodes = pd.DataFrame(
+        {
+            "env_id": LAVAGAP,
+            "method": "ppo",
+            "column": "ppo",
+            "algo": "ppo",
+            "seed": range(8),
+            "condition": "clean",
+            "episode": 0,
+            "return": [0.0, 10.0, 1.0, 9.0, 2.0, 8.0, 3.0, 7.0],
+            "length": 1,
+        }
+    )
+    row = summarize(episodes, reps=500, seed=0).iloc[0]
+    assert row["iqm"] == pytest.approx(np.mean([2.0, 3.0, 7.0, 8.0]))  # sorted[2:6]
+    assert row["median"] == pytest.approx(5.0)
+    assert row["iqm_low"] <= row["iqm"] <= row["iqm_high"]
+
+
+def test_tables_layout_bold_and_best_kappa(sweep: Path, tmp_path: Path):
+    report = build_report([sweep], out=tmp_path / "report", reps=500, plots=True)
+    md = (tmp_path / "report" / "adversarial.md").read_text().splitlines()
+    assert md[2] == "| Noise | PPO | LR-PPO(K_T^u) | LR-PPO(K_T^g) | SA-PPO |"
+    # SA-PPO's column holds kappa 1 without noise (0.90 > 0.85) and kappa 2 under T1
+    assert "| ∅ | 0.85 ± 0.147 | – | – | **0.90** ± 0.000 |" in md
+    assert "| T1 | 0.40 ± 0.249 | – | – | **0.60** ± 0.000 |" in md
+    assert len(md) == 7  # conditions without data (T2, T_adv) get no row
+    entries = pd.read_csv(tmp_path / "report" / "entries.csv")
+    sa = entries[entries["column"] == "sa_ppo"].set_index("condition")["method"]
+    assert sa.to_dict() == {"T1": "sa_ppo_k2", "clean": "sa_ppo_k1"}
+    tex = (tmp_path / "report" / "table1.tex").read_text()
+    assert r"\bf{0.90}$\pm$0.000" in tex and r"0.85$\pm$0.147" in tex
+    csv = pd.read_csv(tmp_path / "report" / "table1.csv")
+    assert list(csv.columns) == [
+        "env",
+        "condition",
+        "PPO",
+        "LR-PPO(K_T^u)",
+        "LR-PPO(K_T^g)",
+        "SA-PPO",
+    ]
+    assert report["n_runs"] == 5
+    assert (tmp_path / "report" / "utility_robustness_LavaGap.png").stat().st_size > 0
+    runs = json.loads((tmp_path / "report" / "runs.json").read_text())
+    assert not any(name.endswith("__s3") for name in runs)
+
+
+def test_report_refuses_empty_input(tmp_path: Path):
+    with pytest.raises(ValueError, match="no complete runs"):
+        build_report([tmp_path])
+    with pytest.raises(ValueError, match="is not a directory"):
+        build_report([tmp_path / "missing"])
