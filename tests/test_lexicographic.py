@@ -100,9 +100,10 @@ def test_weights() -> None:
 
 def test_robust_active_warmup() -> None:
     s = LexicographicState(LexicographicConfig(warmup_fraction=0.25))
-    assert not s.robust_active(249, 1000)
-    assert s.robust_active(250, 1000)
-    assert LexicographicState(LexicographicConfig(warmup_fraction=0.0)).robust_active(0, 10)
+    assert not s.robust_active(250, 1000)
+    assert s.robust_active(251, 1000)
+    assert LexicographicState(LexicographicConfig(warmup_fraction=0.0)).robust_active(1, 10)
+    assert not LexicographicState(LexicographicConfig(warmup_fraction=1.0)).robust_active(10, 10)
     with pytest.raises(ValueError, match="num_timesteps"):
         s.robust_active(-1, 10)
 

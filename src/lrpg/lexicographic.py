@@ -213,12 +213,17 @@ class LexicographicState:
         return 1.0, c.beta2 / w_k1
 
     def robust_active(self, num_timesteps: int, total_timesteps: int) -> bool:
-        """Whether the warm-up is over: ``num_timesteps >= warmup_fraction * total_timesteps``."""
+        """Whether the warm-up is over: ``num_timesteps > warmup_fraction * total_timesteps``.
+
+        Strict, so that ``warmup_fraction=1`` means "never" (the last update of a ``learn`` call
+        happens at ``num_timesteps == total_timesteps``) and ``warmup_fraction=0`` means "from the
+        first update".
+        """
         if total_timesteps < 0 or num_timesteps < 0:
             raise ValueError(
                 f"num_timesteps and total_timesteps must be >= 0, got {num_timesteps!r} and {total_timesteps!r}"
             )
-        return num_timesteps >= self.config.warmup_fraction * total_timesteps
+        return num_timesteps > self.config.warmup_fraction * total_timesteps
 
     def state_dict(self) -> dict[str, Any]:
         """Plain-python snapshot: lambda, the K1 window, the update count and the config."""
