@@ -224,3 +224,29 @@ def test_rejects_kd_and_unknown_settings() -> None:
         LRSAC("MlpPolicy", "Pendulum-v1", robustness=KD(UniformNoise(0.5)), **SMALL)
     with pytest.raises(ValueError, match="lexicographic"):
         LRSAC("MlpPolicy", "Pendulum-v1", lexicographic={"beta": 2}, **SMALL)
+
+
+@pytest.mark.parametrize("target", ["paper", "clean"])
+def test_robust_loss_reusing_mu_x_matches_the_objective(target: str) -> None:
+    """LR-SAC computes K_T from the mu(x) of SAC's own loss; value and gradient must be those of
+    ``KT.loss`` on the actor (one forward pass on [x, y])."""
+    model = LRSAC(
+        "MlpPolicy", "Pendulum-v1", robustness=KT(UniformNoise(0.5), target=target), **SMALL
+    )
+    obs = th.as_tensor(np.random.default_rng(1).normal(size=(64, 3)).astype(np.float32))
+    params = list(model.actor.parameters())
+
+    mean_actions, _, _ = model.actor.get_action_dist_params(obs)
+    model._lrpg_generator.manual_seed(7)
+    fast = model._robust_loss(obs, mean_actions)
+    fast_grads = th.autograd.grad(fast.loss, params, allow_unused=True)
+    reference = model.robustness.loss(model.actor, obs, generator=th.Generator().manual_seed(7))
+    reference_grads = th.autograd.grad(reference.loss, params, allow_unused=True)
+
+    assert fast.value == pytest.approx(reference.value, rel=1e-6)
+    assert fast.value > 0.0
+    for a, b in zip(fast_grads, reference_grads, strict=True):
+        if a is None or b is None:
+            assert a is None and b is None
+        else:
+            th.testing.assert_close(a, b, rtol=1e-5, atol=1e-8)

@@ -43,7 +43,7 @@ from torch.nn import functional as F
 
 from lrpg.algorithms._lrpg import LexicographicMixin
 from lrpg.lexicographic import LexicographicConfig
-from lrpg.objectives import KT
+from lrpg.objectives import KT, RobustLoss, disturb, policy_output
 
 SelfLRSAC = TypeVar("SelfLRSAC", bound="LRSAC")
 
@@ -157,6 +157,24 @@ class LRSAC(LexicographicMixin, SAC):
         self._k1_episode_num = self._episode_num
         return float(np.mean([info["r"] for info in self.ep_info_buffer]))
 
+    def _robust_loss(self, obs: th.Tensor, mean_actions: th.Tensor) -> RobustLoss:
+        """K_T on the replay batch: ``1/2 ||tanh mu(x) - tanh mu(y)||^2``, ``y ~ kernel(x)``.
+
+        ``mu(x)`` is the actor's mean on the clean batch, already computed for SAC's own loss, so
+        the robust term costs one more actor pass on ``y``: without gradient for eq. 7 (the
+        target ``tanh mu(y)`` is a constant), with gradient for ``target="clean"``. The same
+        value as ``self.robustness.loss(self.actor, obs)``, computed without repeating ``mu(x)``.
+        Attacks used as kernels receive the SAC policy.
+        """
+        assert self.robustness is not None
+        y = disturb(self.robustness.kernel, obs, self.policy, self._lrpg_generator)
+        if self.robustness.target == "paper":
+            with th.no_grad():
+                out_y = policy_output(self.actor, y)
+        else:
+            out_y = policy_output(self.actor, y)
+        return self.robustness.loss_from_outputs(th.tanh(mean_actions), out_y)
+
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
         # Switch to train mode (this affects batch norm / dropout)
         self.policy.set_training_mode(True)
@@ -195,7 +213,14 @@ class LRSAC(LexicographicMixin, SAC):
                 self.actor.reset_noise()
 
             # Action by the current actor for the sampled state
-            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+            # --- LRPG --- self.actor.action_log_prob(obs), split in its two calls (the same
+            # operations, so bit-for-bit) to keep the mean action mu(x) for K_T
+            mean_actions, log_std, dist_kwargs = self.actor.get_action_dist_params(
+                replay_data.observations
+            )
+            actions_pi, log_prob = self.actor.action_dist.log_prob_from_params(
+                mean_actions, log_std, **dist_kwargs
+            )
             log_prob = log_prob.reshape(-1, 1)
 
             ent_coef_loss = None
@@ -272,9 +297,7 @@ class LRSAC(LexicographicMixin, SAC):
                     self._log("k1", -actor_losses[-1])
                 if active:
                     assert self.robustness is not None
-                    robust = self.robustness.loss(
-                        self.actor, replay_data.observations, generator=self._lrpg_generator
-                    )
+                    robust = self._robust_loss(replay_data.observations, mean_actions)
                     actor_loss = k1_weight * actor_loss + robust_weight * robust.loss
                     self._log("robust_loss", robust.value)
                 self._log("robust_weight", robust_weight if active else 0.0)
