@@ -191,7 +191,7 @@ class MatrixKernel(Perturbation):
                 f"T must be row-stochastic, but row {worst} sums to {row_sums[worst]!r}"
             )
         self.matrix = matrix
-        self._probs = torch.as_tensor(matrix)
+        self._probs = torch.tensor(matrix)
 
     @property
     def n_states(self) -> int:
