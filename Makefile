@@ -26,6 +26,8 @@ test-slow: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/lrpg theory
+	$(BIN)/lrpg sweep --preset quick --out runs/demo-quick
+	$(BIN)/lrpg report runs/demo-quick --out runs/demo-quick/report
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

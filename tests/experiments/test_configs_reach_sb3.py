@@ -149,3 +149,39 @@ def test_overrides_reach_the_constructor():
     assert (model.n_steps, model.n_envs, model.seed) == (128, 2, 3)
     assert _adam_eps(model) == 1e-5
     assert model.gamma == 0.95  # untouched keys keep the table's value
+
+
+@pytest.mark.parametrize(
+    ("method", "objective", "kernel", "size"),
+    [
+        ("lr_ppo_ku", "KT", "UniformNoise", ("bound", 2.0)),
+        ("lr_ppo_kg", "KT", "GaussianNoise", ("std", 0.5)),
+    ],
+)
+def test_lr_methods_get_the_papers_kernel(method, objective, kernel, size):
+    pytest.importorskip("lrpg.algorithms.ppo")
+    config, model = _built(method, LAVAGAP)
+    assert type(model.robustness).__name__ == objective
+    assert type(model.robustness.kernel).__name__ == kernel
+    assert getattr(model.robustness.kernel, size[0]) == size[1]
+    assert model.n_steps == 256 and model.gamma == 0.95  # the vanilla table still applies
+
+
+def test_lr_a2c_kd_and_lr_sac():
+    pytest.importorskip("lrpg.algorithms.a2c")
+    config, model = _built("lr_a2c_kd", "MiniGrid-LavaCrossingS9N1-v0")
+    assert type(model.robustness).__name__ == "KD"
+    assert model.robustness.kernel.bound == 1.5  # LavaCrossing's bound (Appendix C)
+    assert model.ent_coef == 0.014 and _adam_eps(model) == 1e-8
+    config, model = _built("lr_sac_ku", "BipedalWalker-v3")
+    assert model.robustness.kernel.bound == 0.05
+    assert model.train_freq.frequency == 64
+
+
+def test_sa_ppo_gets_kappa_and_attack_options():
+    pytest.importorskip("lrpg.algorithms.sappo")
+    config = resolve_run_config("sa_ppo_k0.1", LAVAGAP, 0, "quick")
+    model = build_model(config, make_train_env(config, None))
+    assert model.kappa == 0.1
+    assert model.attack_steps == 3  # the quick preset's training attack
+    assert model.n_epochs == 10 and model.ent_coef == 0.0

@@ -38,6 +38,17 @@ ROBUSTNESS_KINDS: dict[str, tuple[str, str]] = {
     "KD_uniform": ("KD", "uniform"),
 }
 
+#: SA-PPO options (lrpg.algorithms.SAPPO's constructor arguments) and their types
+SA_PPO_OPTION_TYPES: dict[str, tuple[type, ...]] = {
+    "kappa": (int, float),
+    "attack_eps": (int, float),
+    "attack_steps": (int,),
+    "attack_norm": (str,),
+    "attack_method": (str,),
+    "warmup_fraction": (int, float),
+    "eps_ramp_fraction": (int, float),
+}
+
 _SA_PPO = re.compile(r"^sa_ppo_k(?P<kappa>\d+(\.\d+)?)$")
 
 
@@ -84,7 +95,14 @@ class MethodSpec:
         """Refuse option keys this method does not take, and bad lexicographic settings."""
         allowed = set(self.default_options())
         if self.kappa is not None:
-            allowed |= {"attack_eps", "attack_steps"}
+            allowed |= set(SA_PPO_OPTION_TYPES)
+            for key, types in SA_PPO_OPTION_TYPES.items():
+                value = options.get(key)
+                if key in options and (not isinstance(value, types) or isinstance(value, bool)):
+                    raise ValueError(
+                        f"method_options.{key} of {self.name!r} must be "
+                        f"{' or '.join(t.__name__ for t in types)}, got {value!r}"
+                    )
         unknown = set(options) - allowed
         if unknown:
             raise ValueError(

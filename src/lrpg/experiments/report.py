@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from lrpg.experiments.methods import COLUMN_LABELS, TABLE_COLUMNS, get_method
-from lrpg.experiments.protocol import condition_label
+from lrpg.experiments.protocol import attack_eps, condition_label
 from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_save, atomic_write_text
 
 ENTRY_KEYS = ("env_id", "column", "condition")
@@ -221,7 +221,35 @@ def table_entries(summary: pd.DataFrame) -> pd.DataFrame:
         # the best as displayed: every entry whose 2-decimal median equals the top one (ties bold)
         shown = group["median"].round(2)
         entries.loc[group.index[shown == shown.max()], "best"] = True
-    return entries.sort_values(list(ENTRY_KEYS)).reset_index(drop=True)
+    return _paper_order(entries)
+
+
+def _condition_rank(name: str) -> float:
+    ranks = {"clean": -3.0, "T1": -2.0, "T2": -1.0}
+    if name in ranks:
+        return ranks[name]
+    try:
+        return attack_eps(name)
+    except ValueError:
+        return float("inf")
+
+
+def _paper_order(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows in the tables' order: environments as in the paper, then conditions (clean, T1, T2,
+    attacks by radius), then table columns."""
+    env_rank = {env: i for i, env in enumerate(MINIGRID + CONTINUOUS)}
+    column_rank = {c: i for i, c in enumerate(c for cols in TABLE_COLUMNS.values() for c in cols)}
+    keys = pd.DataFrame(
+        {
+            "env": frame["env_id"].map(lambda e: env_rank.get(e, len(env_rank))),
+            "env_id": frame["env_id"],
+            "condition": frame["condition"].map(_condition_rank),
+            "column": frame["column"].map(lambda c: column_rank.get(c, len(column_rank))),
+        },
+        index=frame.index,
+    )
+    order = keys.sort_values(["env", "env_id", "condition", "column"], kind="stable").index
+    return frame.loc[order].reset_index(drop=True)
 
 
 # ----------------------------------------------------------------------------------------------

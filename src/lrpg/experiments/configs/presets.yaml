@@ -20,8 +20,9 @@ paper:
 quick:
   description: >-
     The same protocol at a size a 2-core machine finishes in about 10 minutes (make demo):
-    LavaGap with Table 6's PPO hyperparameters but 120k steps instead of 6M, 3 agents per
-    method, 20 evaluation episodes per condition, SA-PPO with kappa 1 only.
+    LavaGap with Table 6's PPO hyperparameters but 100k steps instead of 6M, 3 agents per
+    method, 20 evaluation episodes per condition (all six conditions), SA-PPO with kappa 1
+    only and a 3-step training attack (the evaluation attack keeps 10 SGLD steps).
   methods: [ppo, lr_ppo_ku, lr_ppo_kg, sa_ppo]
   envs: [MiniGrid-LavaGapS6-v0]
   seeds: [0, 1, 2]
@@ -30,4 +31,6 @@ quick:
     n_episodes: 20
   hyperparams:
     ppo:
-      MiniGrid-LavaGapS6-v0: {n_timesteps: 120000}
+      MiniGrid-LavaGapS6-v0: {n_timesteps: 100000}
+  method_options:
+    sa_ppo: {attack_steps: 3}
