@@ -1,0 +1,40 @@
+"""The experiment subcommands: thin wrappers, configuration errors as one line with exit code 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from lrpg.cli import main
+
+
+def test_subcommands_are_registered(capsys):
+    for command in ("train", "sweep", "evaluate", "report"):
+        try:
+            main([command, "--help"])
+        except SystemExit as exit_:
+            assert exit_.code == 0
+        assert "usage: lrpg " + command in capsys.readouterr().out
+
+
+def test_bad_config_is_one_error_line_and_nothing_is_written(tmp_path: Path, capsys):
+    out = tmp_path / "sweep"
+    code = main(["sweep", "--out", str(out), "--methods", "ppo,lr_ppo_kx", "--no-progress"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: method 'lr_ppo_kx' is unknown; expected one of [")
+    assert not out.exists()
+    code = main(["sweep", "--out", str(out), "--set", "gamma=fast", "--no-progress"])
+    assert code == 2 and "'gamma' must be int or float, got 'fast'" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_evaluate_refuses_an_untrained_run(tmp_path: Path, capsys):
+    assert main(["evaluate", str(tmp_path)]) == 2
+    assert "holds no trained model (state: new)" in capsys.readouterr().err
+
+
+def test_sweep_refuses_a_non_empty_foreign_directory(tmp_path: Path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["sweep", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert "is not empty and holds no sweep.yaml" in capsys.readouterr().err
+    assert (tmp_path / "notes.txt").read_text() == "mine"

@@ -1,0 +1,74 @@
+"""Atomic writes and run-directory states."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lrpg.experiments.rundir import (
+    ABORTED_DIR,
+    DONE_MARKER,
+    TRAINED_MARKER,
+    RunDir,
+    atomic_save,
+    atomic_write_text,
+    diff_keys,
+)
+
+
+def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path: Path):
+    target = tmp_path / "evaluation.json"
+    atomic_write_text(target, "old")
+
+    def failing_save(path: Path) -> None:
+        path.write_text("half")
+        raise RuntimeError("killed mid-write")
+
+    with pytest.raises(RuntimeError):
+        atomic_save(target, failing_save)
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["evaluation.json"]  # no temp left
+
+
+def test_states_and_claim(tmp_path: Path):
+    config = {"method": "ppo", "seed": 0}
+    run = RunDir(tmp_path / "run")
+    assert run.state == "new"
+    assert run.claim(config) == "new" and run.read_config() == config
+    assert run.state == "partial"  # config written, nothing trained yet
+    run.mark(TRAINED_MARKER)
+    assert run.state == "trained" and run.claim(config) == "trained"
+    run.mark(DONE_MARKER)
+    assert run.state == "done" and run.is_complete and run.claim(config) == "done"
+
+
+def test_partial_run_is_archived_not_deleted(tmp_path: Path):
+    config = {"method": "ppo", "seed": 0}
+    run = RunDir(tmp_path / "run")
+    run.claim(config)
+    (run.path / "model.zip").write_bytes(b"partial")
+    assert run.claim(config) == "new"
+    archived = list((tmp_path / ABORTED_DIR).iterdir())
+    assert len(archived) == 1 and (archived[0] / "model.zip").read_bytes() == b"partial"
+    assert sorted(p.name for p in run.path.iterdir()) == ["config.yaml"]
+
+
+def test_claim_refuses_a_different_config_and_touches_nothing(tmp_path: Path):
+    run = RunDir(tmp_path / "run")
+    run.claim({"method": "ppo", "seed": 0, "hyperparams": {"gamma": 0.95}})
+    run.mark(DONE_MARKER)
+    before = {p.name: p.read_bytes() for p in run.path.iterdir()}
+    with pytest.raises(
+        ValueError, match=r"different config \(differing keys: \['hyperparams.gamma'\]\)"
+    ):
+        run.claim({"method": "ppo", "seed": 0, "hyperparams": {"gamma": 0.9}})
+    assert {p.name: p.read_bytes() for p in run.path.iterdir()} == before
+
+
+def test_diff_keys_nested():
+    assert diff_keys({"a": {"b": 1, "c": 2}, "d": 1}, {"a": {"b": 1, "c": 3}, "e": 1}) == {
+        "a.c",
+        "d",
+        "e",
+    }
