@@ -101,11 +101,12 @@ def build_model(
     )
 
 
-def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> float:
+def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dict[str, float]:
     """Train the run's agent and save model.zip (+ vecnormalize.pkl) atomically.
 
     The SB3 logger writes ``progress.csv`` and TensorBoard files into the run directory.
-    :returns: the training time in seconds.
+    :returns: ``{"train_seconds": wall time, "train_cpu_seconds": this process's CPU time}``
+        (with one torch thread the CPU time is what the run takes on an idle core).
     """
     import torch
     from stable_baselines3.common.logger import Logger, make_output_format
@@ -123,9 +124,12 @@ def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> flo
                 ],
             )
         )
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         model.learn(total_timesteps=config["hyperparams"]["n_timesteps"], progress_bar=progress)
-        elapsed = time.perf_counter() - start
+        elapsed = {
+            "train_seconds": time.perf_counter() - start,
+            "train_cpu_seconds": time.process_time() - cpu_start,
+        }
         atomic_save(run.model_path, lambda path: model.save(path))
         if config["hyperparams"].get("normalize"):
             atomic_save(run.vecnormalize_path, lambda path: env.save(str(path)))
@@ -157,17 +161,22 @@ def execute_run(
     if state == "done":
         return {**summary, "status": "skipped"}
     if state == "new":
-        summary["train_seconds"] = train(config, run, progress=progress)
-        run.mark(TRAINED_MARKER, {"train_seconds": summary["train_seconds"]})
+        timing = train(config, run, progress=progress)
+        summary.update(timing)
+        run.mark(TRAINED_MARKER, timing)
     import torch
 
     torch.set_num_threads(1)
     model = load_model(config, run)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     evaluation = evaluate_agent(model, config, run.path, progress=progress)
-    summary["eval_seconds"] = time.perf_counter() - start
+    timing = {
+        "eval_seconds": time.perf_counter() - start,
+        "eval_cpu_seconds": time.process_time() - cpu_start,
+    }
+    summary.update(timing)
     atomic_write_json(run.evaluation_path, evaluation)
-    run.mark(DONE_MARKER, {"eval_seconds": summary["eval_seconds"]})
+    run.mark(DONE_MARKER, timing)
     return {**summary, "status": "completed"}
 
 
