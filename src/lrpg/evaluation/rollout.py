@@ -12,8 +12,10 @@ paper's protocol needs (Section 6, Appendix C):
   number of envs every agent sees the same noise at the same step of the same episode.
 
 Episodes run in waves of ``n_envs``: all slots are reset together with consecutive seeds, and a
-wave ends when its last episode does (a slot that finishes early keeps stepping, ignored, since a
-VecEnv cannot step a subset of its envs). ``n_envs=1`` is the one-episode-at-a-time loop.
+wave ends when its last episode does. A slot that finishes early keeps stepping its (ignored)
+auto-reset episode, since a VecEnv cannot step a subset of its envs, but the policy and any
+attack run only for the slots still in their episode. ``n_envs=1`` is the one-episode-at-a-time
+loop.
 """
 
 from __future__ import annotations
@@ -157,16 +159,32 @@ class _Disturber:
         self.device = getattr(model, "device", torch.device("cpu"))
         self.generator = torch.Generator()
 
-    def __call__(self, obs: Any) -> Any:
+    def __call__(self, obs: Any, active: np.ndarray) -> Any:
+        """The policy inputs of the ``active`` slots.
+
+        Random kernels disturb the whole batch (so the noise a slot sees does not depend on
+        which other slots are still running: common random numbers across agents); attacks
+        only the active slots (they cost a forward-backward pass per sample and step).
+        """
         if self.perturbation is None:
-            return obs
+            return _take(obs, active)
         if isinstance(obs, dict):
             raise ValueError("perturbations need array observations, got a dict observation")
-        x = torch.as_tensor(obs, device=self.device)
         policy = self.policy if self.perturbation.requires_policy else None
+        x = torch.as_tensor(obs if policy is None else obs[active], device=self.device)
         y = self.perturbation.perturb(x, policy=policy, generator=self.generator)
         _check_finite(y, f"the observation disturbed by {self.perturbation!r}")
-        return y.cpu().numpy()
+        y = y.cpu().numpy()
+        return y if policy is not None else y[active]
+
+
+def _take(obs: Any, mask: np.ndarray) -> Any:
+    """Rows ``mask`` of an observation batch (array or dict of arrays)."""
+    if mask.all():
+        return obs
+    if isinstance(obs, dict):
+        return {key: value[mask] for key, value in obs.items()}
+    return obs[mask]
 
 
 def evaluate(
@@ -270,11 +288,25 @@ def _run_wave(
     lengths = np.zeros(venv.num_envs, dtype=np.int64)
     states = None
     episode_start = np.ones(venv.num_envs, dtype=bool)
+    actions: np.ndarray | None = None
     while active.any():
-        _check_finite(obs, f"an observation of the episodes seeded from {first_seed}")
-        actions, states = model.predict(
-            disturb(obs), state=states, episode_start=episode_start, deterministic=deterministic
+        _check_finite(
+            _take(obs, active), f"an observation of the episodes seeded from {first_seed}"
         )
+        if states is None and actions is not None:
+            # feed-forward policy: act for the running slots only; finished slots (whose
+            # auto-reset episodes are ignored) repeat their last action, which is valid
+            running, _ = model.predict(disturb(obs, active), deterministic=deterministic)
+            actions = actions.copy()
+            actions[active] = running
+        else:  # first step (every slot needs an action), or a recurrent policy (all slots)
+            actions, states = model.predict(
+                disturb(obs, np.ones(venv.num_envs, dtype=bool)),
+                state=states,
+                episode_start=episode_start,
+                deterministic=deterministic,
+            )
+            actions = np.asarray(actions)
         obs, rewards, dones, _ = venv.step(actions)
         returns[active] += rewards[active]
         lengths[active] += 1
