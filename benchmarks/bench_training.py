@@ -14,7 +14,7 @@ is reported beside wall-clock time; it is less sensitive to other processes.
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_training.py            # the full measurement (~5 min)
+    .venv/bin/python benchmarks/bench_training.py            # the full measurement (~8 min on a busy 2-core machine)
     .venv/bin/python benchmarks/bench_training.py --quick    # a smoke run (~1 min)
     .venv/bin/python benchmarks/bench_training.py --groups sac --rounds 5 --json out.json
 """
@@ -181,9 +181,9 @@ GROUPS: dict[str, tuple[str, Callable[[int], list[Entry]]]] = {
 
 #: (warm-up steps, measured steps per round) per group, full and --quick
 STEPS = {
-    "ppo": ((2048, 4096), (2048, 2048)),
-    "a2c": ((1024, 8192), (1024, 2048)),
-    "sac": ((300, 600), (150, 150)),
+    "ppo": ((2048, 2048), (2048, 2048)),
+    "a2c": ((1024, 4096), (1024, 2048)),
+    "sac": ((300, 300), (150, 150)),
 }
 
 
@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--groups", default="ppo,a2c,sac", help="comma-separated subset of ppo,a2c,sac"
     )
-    parser.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds per group")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds per group")
     parser.add_argument("--quick", action="store_true", help="fewer steps: a smoke run")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="also write the numbers to this file")

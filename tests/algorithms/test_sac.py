@@ -12,7 +12,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from lrpg.algorithms.sac import LRSAC
-from lrpg.disturbances import UniformNoise
+from lrpg.disturbances import KLAttack, UniformNoise
 from lrpg.disturbances.base import Perturbation
 from lrpg.lexicographic import LexicographicConfig
 from lrpg.objectives import KD, KT
@@ -250,3 +250,14 @@ def test_robust_loss_reusing_mu_x_matches_the_objective(target: str) -> None:
             assert a is None and b is None
         else:
             th.testing.assert_close(a, b, rtol=1e-5, atol=1e-8)
+
+
+def test_attack_as_design_kernel_receives_the_sac_policy() -> None:
+    model = LRSAC(
+        "MlpPolicy",
+        "Pendulum-v1",
+        robustness=KT(KLAttack(0.1, steps=2)),
+        lexicographic={"warmup_fraction": 0.0},
+        **dict(SMALL, learning_starts=20),
+    ).learn(30)
+    assert model.logger.name_to_value["train/robust_loss"] > 0.0
