@@ -183,5 +183,5 @@ def test_sa_ppo_gets_kappa_and_attack_options():
     config = resolve_run_config("sa_ppo_k0.1", LAVAGAP, 0, "quick")
     model = build_model(config, make_train_env(config, None))
     assert model.kappa == 0.1
-    assert model.attack_steps == 3  # the quick preset's training attack
+    assert model.attack_steps == 2  # the quick preset's training attack
     assert model.n_epochs == 10 and model.ent_coef == 0.0

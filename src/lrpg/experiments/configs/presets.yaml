@@ -19,13 +19,13 @@ paper:
 
 quick:
   description: >-
-    The same protocol at a size a 2-core machine finishes in about 10 minutes (make demo):
-    LavaGap with Table 6's PPO hyperparameters but 100k steps instead of 6M, 3 agents per
+    The same protocol at the size of a 2-core machine (make demo; measured in docs/results.md):
+    LavaGap with Table 6's PPO hyperparameters but 100k steps instead of 6M, 2 agents per
     method, 20 evaluation episodes per condition (all six conditions), SA-PPO with kappa 1
-    only and a 3-step training attack (the evaluation attack keeps 10 SGLD steps).
+    only and a 2-step training attack (the evaluation attack keeps 10 SGLD steps).
   methods: [ppo, lr_ppo_ku, lr_ppo_kg, sa_ppo]
   envs: [MiniGrid-LavaGapS6-v0]
-  seeds: [0, 1, 2]
+  seeds: [0, 1]
   sa_ppo_kappas: [1.0]
   protocol:
     n_episodes: 20
@@ -33,4 +33,4 @@ quick:
     ppo:
       MiniGrid-LavaGapS6-v0: {n_timesteps: 100000}
   method_options:
-    sa_ppo: {attack_steps: 3}
+    sa_ppo: {attack_steps: 2}
