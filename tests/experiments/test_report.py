@@ -8,6 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from lrpg.experiments.config import resolve_run_config
 from lrpg.experiments.report import build_report, find_runs, load_episodes, summarize
@@ -120,3 +123,77 @@ def test_report_refuses_empty_input(tmp_path: Path):
         build_report([tmp_path])
     with pytest.raises(ValueError, match="is not a directory"):
         build_report([tmp_path / "missing"])
+
+
+def _episodes(returns: np.ndarray, condition: str) -> pd.DataFrame:
+    agents, episodes = returns.shape
+    return pd.DataFrame(
+        {
+            "env_id": LAVAGAP,
+            "method": "ppo",
+            "column": "ppo",
+            "algo": "ppo",
+            "seed": np.repeat(np.arange(agents), episodes),
+            "condition": condition,
+            "episode": np.tile(np.arange(episodes), agents),
+            "return": returns.reshape(-1),
+            "length": 1,
+        }
+    )
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(1, 6), st.integers(1, 4)), elements=st.floats(-1, 1)),
+    arrays(np.float64, st.just((6, 4)), elements=st.floats(-1, 1)),
+)
+def test_summary_matches_numpy_on_random_returns(clean, noisy):
+    noisy = noisy[: clean.shape[0], : clean.shape[1]]
+    episodes = pd.concat([_episodes(clean, "clean"), _episodes(noisy, "T1")], ignore_index=True)
+    summary = summarize(episodes, reps=50, seed=0).set_index("condition")
+    clean_means, noisy_means = clean.mean(axis=1), noisy.mean(axis=1)
+    assert summary.loc["T1", "median"] == pytest.approx(np.median(noisy_means), abs=1e-12)
+    assert summary.loc["T1", "std"] == pytest.approx(np.std(noisy_means), abs=1e-12)
+    regrets = clean_means - noisy_means
+    assert summary.loc["T1", "regret"] == pytest.approx(regrets.mean(), abs=1e-12)
+    assert (
+        regrets.min() - 1e-12 <= summary.loc["T1", "regret_low"] <= summary.loc["T1", "regret_high"]
+    )
+    assert summary.loc["T1", "regret_high"] <= regrets.max() + 1e-12
+    assert summary.loc["clean", "regret"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_table4_layout_for_continuous_control(tmp_path: Path):
+    for method, seed, clean, t1 in [
+        ("ppo", 0, 250.0, 150.0),
+        ("sac", 0, 270.0, 120.0),
+        ("lr_sac_ku", 0, 260.0, 190.0),
+    ]:
+        config = resolve_run_config(method, "LunarLanderContinuous", seed, "paper")
+        run = RunDir(tmp_path / run_name(method, "LunarLanderContinuous", seed))
+        run.path.mkdir()
+        atomic_write_yaml(run.config_path, config)
+        evaluation = {
+            "run": {k: config[k] for k in ("method", "algo", "env_id", "seed", "preset")},
+            "conditions": {
+                "clean": {"returns": [clean], "lengths": [300]},
+                "T1": {"returns": [t1], "lengths": [300]},
+                "T2": {"returns": [t1 + 10.0], "lengths": [300]},
+            },
+        }
+        atomic_write_json(run.evaluation_path, evaluation)
+        run.mark(DONE_MARKER)
+    build_report([tmp_path], out=tmp_path / "report", reps=100, plots=False)
+    assert not (tmp_path / "report" / "table1.md").exists()  # no MiniGrid data
+    md = (tmp_path / "report" / "table4.md").read_text().splitlines()
+    assert md[2] == (
+        "| Noise | PPO | LR-PPO(K_T^u) | LR-PPO(K_T^g) | SA-PPO | SAC | LR-SAC(K_T^u) | LR-SAC(K_T^g) |"
+    )
+    assert md[4] == "| *LunarLander* |" + " |" * 7
+    # best per family: PPO alone in its family; LR-SAC(K^u) beats SAC under T1, SAC wins clean
+    assert (
+        md[5] == "| ∅ | **250.00** ± 0.000 | – | – | – | **270.00** ± 0.000 | 260.00 ± 0.000 | – |"
+    )
+    assert (
+        md[6] == "| T1 | **150.00** ± 0.000 | – | – | – | 120.00 ± 0.000 | **190.00** ± 0.000 | – |"
+    )

@@ -178,3 +178,16 @@ def test_local_pool_with_two_workers(uninterrupted, tmp_path: Path):
     assert sorted(r["status"] for r in results) == ["completed"] * 4
     summary, _ = _report_numbers(tmp_path / "sweep", tmp_path / "report")
     pd.testing.assert_frame_equal(summary, expected_summary)
+
+
+def test_learning_curves_and_scatter_are_drawn(uninterrupted, tmp_path: Path):
+    from lrpg.experiments.report import find_runs, learning_curves
+
+    sweep = uninterrupted[0]
+    curves = learning_curves(find_runs([sweep]))
+    assert set(curves["method"]) == {"ppo", "a2c"} and set(curves["seed"]) == {0, 1}
+    assert curves["timesteps"].max() == 256
+    report = build_report([sweep], out=tmp_path, reps=100, plots=True)
+    for name in ("learning_LavaGap.png", "utility_robustness_LavaGap.png"):
+        assert str(tmp_path / name) in report["files"]
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
