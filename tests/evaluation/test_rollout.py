@@ -213,3 +213,27 @@ def test_bad_arguments_raise(cartpole_ppo) -> None:
         evaluate(ConstantAction(0), make_cartpole, KLAttack(0.5), n_episodes=1)
     with pytest.raises(ValueError, match="env"):
         evaluate(cartpole_ppo, 3, n_episodes=1)
+
+
+class StepCounter(gym.Wrapper):
+    steps = 0
+
+    def step(self, action):
+        StepCounter.steps += 1
+        return self.env.step(action)
+
+
+def test_finished_slots_are_not_simulated_and_sub_envs_are_restored(cartpole_ppo) -> None:
+    """On a DummyVecEnv, a slot whose episode is over is paused for the rest of its wave: the
+    real envs take exactly sum(lengths) steps, and the VecEnv gets its own sub-envs back."""
+    venv = DummyVecEnv([lambda: StepCounter(make_cartpole()) for _ in range(4)])
+    originals = list(venv.envs)
+    StepCounter.steps = 0
+    result = evaluate(cartpole_ppo, venv, UniformNoise(0.1), n_episodes=6, seed=0)
+    assert len(set(result.lengths.tolist())) > 1
+    assert StepCounter.steps == result.lengths.sum()
+    assert venv.envs == originals
+    again = evaluate(
+        cartpole_ppo, DummyVecEnv([make_cartpole] * 4), UniformNoise(0.1), n_episodes=6, seed=0
+    )
+    np.testing.assert_array_equal(result.returns, again.returns)

@@ -12,10 +12,11 @@ paper's protocol needs (Section 6, Appendix C):
   number of envs every agent sees the same noise at the same step of the same episode.
 
 Episodes run in waves of ``n_envs``: all slots are reset together with consecutive seeds, and a
-wave ends when its last episode does. A slot that finishes early keeps stepping its (ignored)
-auto-reset episode, since a VecEnv cannot step a subset of its envs, but the policy and any
-attack run only for the slots still in their episode. ``n_envs=1`` is the one-episode-at-a-time
-loop.
+wave ends when its last episode does. The policy and any attack run only for the slots still in
+their episode. A VecEnv cannot step a subset of its envs, so a finished slot is still stepped;
+on a DummyVecEnv (the usual case) its sub-env is paused for the rest of the wave -- the step
+returns the last observation without simulating -- so it costs nothing (the sub-envs are
+restored when ``evaluate`` returns). ``n_envs=1`` is the one-episode-at-a-time loop.
 """
 
 from __future__ import annotations
@@ -139,6 +140,50 @@ def _check_finite(obs: Any, what: str) -> None:
             raise ValueError(f"{what} contains NaN; evaluation refuses to act on it")
 
 
+class _Pausable(gym.Wrapper):
+    """While ``paused``, ``step`` returns the last observation without simulating.
+
+    Installed around the sub-envs of a DummyVecEnv for the length of an evaluation, so that a
+    slot whose episode is over does not pay for stepping the auto-reset episode it would ignore.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.paused = False
+        self._last: Any = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self.paused = False
+        self._last, info = self.env.reset(**kwargs)
+        return self._last, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self.paused:
+            return self._last, 0.0, False, False, {}
+        self._last, reward, terminated, truncated, info = self.env.step(action)
+        return self._last, reward, terminated, truncated, info
+
+
+@contextlib.contextmanager
+def _pausable_slots(venv: VecEnv) -> Iterator[list[_Pausable] | None]:
+    """Wrap the sub-envs of the DummyVecEnv under ``venv`` in :class:`_Pausable`; restore them.
+
+    Yields None (nothing to pause) for other VecEnvs, e.g. SubprocVecEnv.
+    """
+    inner = venv
+    while hasattr(inner, "venv"):
+        inner = inner.venv
+    if not isinstance(inner, DummyVecEnv):
+        yield None
+        return
+    originals = list(inner.envs)
+    inner.envs = [_Pausable(env) for env in originals]
+    try:
+        yield inner.envs
+    finally:
+        inner.envs = originals
+
+
 def _wave_seed(seed: int, first_episode: int) -> int:
     """Seed of the disturbance stream of the wave starting at ``first_episode``."""
     return int(np.random.SeedSequence([seed, first_episode]).generate_state(1, np.uint64)[0] >> 1)
@@ -228,6 +273,7 @@ def evaluate(
     try:
         with (
             _frozen_normalization(venv),
+            _pausable_slots(venv) as slots,
             tqdm(
                 total=n_episodes,
                 disable=not progress_bar,
@@ -239,7 +285,9 @@ def evaluate(
                 wave_seed = _wave_seed(noise_seed, first)
                 disturb.generator.manual_seed(wave_seed)
                 with _seeded_sampling(disturb.device, wave_seed, enabled=not deterministic):
-                    r, n = _run_wave(model, venv, disturb, seed + first, count, deterministic)
+                    r, n = _run_wave(
+                        model, venv, disturb, seed + first, count, deterministic, slots
+                    )
                 returns[first : first + count], lengths[first : first + count] = r, n
                 bar.update(count)
     finally:
@@ -279,11 +327,18 @@ def _run_wave(
     first_seed: int,
     count: int,
     deterministic: bool,
+    slots: list[_Pausable] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Run episodes ``first_seed .. first_seed + count - 1`` in slots ``0 .. count - 1``."""
+    """Run episodes ``first_seed .. first_seed + count - 1`` in slots ``0 .. count - 1``.
+
+    ``slots``: the pausable sub-envs, paused as their episode ends (None: step them all).
+    """
     venv.seed(first_seed)
     obs = venv.reset()
     active = np.arange(venv.num_envs) < count
+    if slots is not None:
+        for k in np.flatnonzero(~active):  # spare slots of the last wave
+            slots[k].paused = True
     returns = np.zeros(venv.num_envs, dtype=np.float64)
     lengths = np.zeros(venv.num_envs, dtype=np.int64)
     states = None
@@ -310,6 +365,9 @@ def _run_wave(
         obs, rewards, dones, _ = venv.step(actions)
         returns[active] += rewards[active]
         lengths[active] += 1
+        if slots is not None:
+            for k in np.flatnonzero(active & dones):
+                slots[k].paused = True
         active &= ~dones
         episode_start = dones
     return returns[:count], lengths[:count]
