@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch as th
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
@@ -14,6 +16,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from lrpg.algorithms.sappo import SAPPO, default_attack_eps
 from lrpg.disturbances import KLAttack, policy_kl
 from lrpg.envs import make_vec_env as lrpg_make_vec_env
+from lrpg.lexicographic import LexicographicConfig
 from lrpg.toy_envs import LavaCorridor
 
 SMALL = dict(
@@ -195,3 +198,37 @@ def test_vecnormalize_progress_bar_and_the_paper_noise_bound() -> None:
 def test_rejects_bad_settings(kwargs, match) -> None:
     with pytest.raises(ValueError, match=match):
         SAPPO("MlpPolicy", _cartpole(), **kwargs, **SMALL)
+
+
+_RAMP_MODEL: dict[str, SAPPO] = {}
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    warmup=st.floats(0.0, 1.0),
+    ramp=st.floats(0.0, 1.0),
+    total=st.integers(1, 10**7),
+    eps=st.floats(1e-3, 10.0),
+    fractions=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=6),
+)
+def test_eps_ramp_properties(warmup, ramp, total, eps, fractions) -> None:
+    """0 <= eps_t <= attack_eps, non-decreasing in t, 0 up to the warm-up's end and attack_eps
+    from (warmup + ramp) * T on."""
+    if "m" not in _RAMP_MODEL:
+        _RAMP_MODEL["m"] = SAPPO("MlpPolicy", _cartpole(1), attack_eps=1.0, **SMALL)
+    model = _RAMP_MODEL["m"]
+    model.attack_eps, model.eps_ramp_fraction, model._total_timesteps = eps, ramp, total
+    model.lexicographic_state.config = model.lexicographic = LexicographicConfig(
+        warmup_fraction=warmup
+    )
+    values = []
+    for t in sorted(int(f * total) for f in fractions):
+        model.num_timesteps = t
+        value = model.current_attack_eps()
+        assert 0.0 <= value <= eps
+        if ramp > 0 and t <= warmup * total:
+            assert value == 0.0
+        if t >= (warmup + ramp) * total:
+            assert value == pytest.approx(eps)
+        values.append(value)
+    assert values == sorted(values)
