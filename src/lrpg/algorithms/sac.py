@@ -176,6 +176,7 @@ class LRSAC(LexicographicMixin, SAC):
         return self.robustness.loss_from_outputs(th.tanh(mean_actions), out_y)
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        """Copied from SB3 2.9.2 ``SAC.train``; the only differences are marked ``# --- LRPG ---``."""
         # Switch to train mode (this affects batch norm / dropout)
         self.policy.set_training_mode(True)
         # Update optimizers learning rate
