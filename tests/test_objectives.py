@@ -171,3 +171,25 @@ def test_kt_is_bounded_for_probabilities(batch: int, n_actions: int, seed: int) 
     value = KT(Shift(0.0)).loss_from_outputs(p, q).value
     assert 0.0 <= value <= 1.0  # 1/2 ||p - q||^2 <= 1/2 * 2
     assert KT(Shift(0.0)).loss_from_outputs(p, p).value == 0.0
+
+
+@pytest.mark.parametrize("target", ["paper", "clean"])
+def test_kt_reuses_a_given_clean_output(target: str) -> None:
+    th.manual_seed(0)
+    space = gym.spaces.Box(-5, 5, (3,), np.float32)
+    policy = ActorCriticPolicy(space, gym.spaces.Discrete(4), lambda _: 1e-3)
+    x = th.randn(16, 3)
+    kt = KT(RandomShift(), target=target)
+    fresh = kt.loss(policy, x, generator=th.Generator().manual_seed(1))
+    clean = policy.get_distribution(x).distribution.probs
+    reused = kt.loss(policy, x, generator=th.Generator().manual_seed(1), clean_output=clean)
+    assert reused.value == pytest.approx(fresh.value, rel=1e-6)
+    # the gradient side only is built with autograd
+    assert reused.loss.requires_grad
+    with pytest.raises(ValueError, match="batch size 16, expected 8"):
+        kt.loss(policy, x[:8], clean_output=clean)
+    kd = KD(RandomShift())
+    q = th.randn(16, 4)
+    fresh_d = kd.loss(policy, x, q, generator=th.Generator().manual_seed(2))
+    reused_d = kd.loss(policy, x, q, generator=th.Generator().manual_seed(2), clean_probs=clean)
+    assert reused_d.value == pytest.approx(fresh_d.value, rel=1e-6)

@@ -101,12 +101,20 @@ def disturb(
     return y.detach()
 
 
-def _paired_outputs(
-    policy: Any, x: torch.Tensor, y: torch.Tensor, output_fn: OutputFn
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Outputs at ``x`` and ``y`` from a single forward pass on the concatenated batch."""
-    out = output_fn(policy, torch.cat([x, y], dim=0))
-    return out[: x.shape[0]], out[x.shape[0] :]
+def _outputs(output_fn: OutputFn, policy: Any, obs: torch.Tensor, grad: bool) -> torch.Tensor:
+    """``output_fn(policy, obs)``, without building a graph when ``grad`` is False (cheaper)."""
+    if grad:
+        return output_fn(policy, obs)
+    with torch.no_grad():
+        return output_fn(policy, obs)
+
+
+def _check_clean(clean: torch.Tensor, obs: torch.Tensor, name: str) -> torch.Tensor:
+    if clean.shape[0] != obs.shape[0]:
+        raise ValueError(
+            f"{name} has batch size {clean.shape[0]}, expected {obs.shape[0]} (that of obs)"
+        )
+    return clean
 
 
 def _check_kernel(kernel: Any) -> Perturbation:
@@ -173,16 +181,27 @@ class KT:
         obs: torch.Tensor,
         generator: torch.Generator | None = None,
         output_fn: OutputFn | None = None,
+        clean_output: torch.Tensor | None = None,
     ) -> RobustLoss:
         """K_T on a batch: ``mean_x 1/2 sum_u (pi(x,u) - pi(y,u))^2`` with ``y = kernel(x)``.
+
+        Only the side that carries the gradient is evaluated with autograd (``pi(x)`` for
+        ``"paper"``, ``pi(y)`` for ``"clean"``); the other is a constant.
 
         :param policy: the SB3 policy (or SAC actor) whose outputs are compared.
         :param obs: observations ``x`` of shape ``(batch, *obs_shape)``.
         :param generator: torch generator for the kernel's noise (reproducibility).
         :param output_fn: ``callable(policy, obs) -> (batch, k)``; defaults to :func:`policy_output`.
+        :param clean_output: ``output_fn(policy, obs)`` when the caller has it already (e.g. from
+            the forward pass of its own loss, with its graph); saves one forward pass.
         """
+        output_fn = output_fn or policy_output
         y = disturb(self.kernel, obs, policy, generator)
-        out_x, out_y = _paired_outputs(policy, obs, y, output_fn or policy_output)
+        if clean_output is None:
+            out_x = _outputs(output_fn, policy, obs, grad=self.target == "paper")
+        else:
+            out_x = _check_clean(clean_output, obs, "clean_output")
+        out_y = _outputs(output_fn, policy, y, grad=self.target == "clean")
         return self.loss_from_outputs(out_x, out_y)
 
 
@@ -251,6 +270,7 @@ class KD:
         obs: torch.Tensor,
         q_values: torch.Tensor,
         generator: torch.Generator | None = None,
+        clean_probs: torch.Tensor | None = None,
     ) -> RobustLoss:
         """K_D on a batch: ``mean_x 1/2 D(x)^2`` with ``y = kernel(x)``.
 
@@ -258,9 +278,14 @@ class KD:
         :param obs: observations ``x``.
         :param q_values: ``Q(x, .)`` of shape ``(batch, n_actions)`` (detached here).
         :param generator: torch generator for the kernel's noise.
+        :param clean_probs: ``pi(x, .)`` when the caller has it already (saves a forward pass).
         """
         y = disturb(self.kernel, obs, policy, generator)
-        probs_x, probs_y = _paired_outputs(policy, obs, y, policy_output)
+        if clean_probs is None:
+            probs_x = _outputs(policy_output, policy, obs, grad=self.gradient != "disturbed")
+        else:
+            probs_x = _check_clean(clean_probs, obs, "clean_probs")
+        probs_y = _outputs(policy_output, policy, y, grad=self.gradient != "clean")
         return self.loss_from_outputs(probs_x, probs_y, q_values)
 
 

@@ -199,3 +199,13 @@ def test_lr_ppo_is_robust_on_lava_corridor() -> None:
     assert clean_v == pytest.approx(1.0)
     assert clean_r >= 0.99 * clean_v
     assert noisy_r >= noisy_v + 0.15, (noisy_v, noisy_r)
+
+
+def test_clean_output_is_read_from_the_minibatch_forward_pass() -> None:
+    model = LRPPO("MlpPolicy", lava_env(), robustness=KT(UniformNoise(0.5)), **SMALL)
+    obs = th.eye(9)[:5]
+    model.policy.evaluate_actions(obs, th.zeros(5, dtype=th.long))
+    out = model._clean_output(obs)
+    assert out is not None and out.requires_grad
+    assert th.allclose(out, model.policy.get_distribution(obs).distribution.probs)
+    assert model._clean_output(th.eye(9)) is None  # not this batch's distribution

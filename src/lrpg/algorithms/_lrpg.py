@@ -26,7 +26,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from lrpg.lexicographic import LexicographicConfig, LexicographicState
-from lrpg.objectives import KD, KT
+from lrpg.objectives import KD, KT, distribution_output
 
 #: Data attributes that are rebuilt by ``_setup_model`` and never written to the ``.zip``.
 LRPG_EXCLUDED_SAVE_PARAMS = ["_lrpg_generator", "_lrpg_logs"]
@@ -137,6 +137,7 @@ class LexicographicMixin:
         if self.robustness is None:
             return None
         active = self.robust_active
+        clean_output = self._clean_output(rollout_data.observations) if active else None
         state = self.lexicographic_state
         k1_weight, robust_weight = state.weights()
         if self.lexicographic.k1_estimate == "surrogate":
@@ -164,10 +165,14 @@ class LexicographicMixin:
                 rollout_data.observations,
                 q_values.detach(),
                 generator=self._lrpg_generator,
+                clean_probs=clean_output,
             )
         else:
             robust = self.robustness.loss(
-                self.policy, rollout_data.observations, generator=self._lrpg_generator
+                self.policy,
+                rollout_data.observations,
+                generator=self._lrpg_generator,
+                clean_output=clean_output,
             )
         terms.append(robust_weight * robust.loss)
         self._log("robust_loss", robust.value)
@@ -175,6 +180,23 @@ class LexicographicMixin:
         return ExtraLoss(
             term=th.stack(terms).sum() if len(terms) > 1 else terms[0], k1_weight=k1_weight
         )
+
+    def _clean_output(self, obs: th.Tensor) -> th.Tensor | None:
+        """``pi(x)`` (or the mean actions) of the minibatch, from upstream's own forward pass.
+
+        SB3's actor-critic policies keep the distribution of their last forward pass in
+        ``policy.action_dist``; right after ``evaluate_actions`` it is the minibatch's, with its
+        graph, so K_T and K_D need not evaluate ``pi(x)`` again (this halves their extra cost for
+        ``target="paper"``). ``None`` when that distribution is not the minibatch's (then the
+        objective runs its own forward pass).
+        """
+        dist = getattr(self.policy, "action_dist", None)
+        if dist is None or getattr(dist, "distribution", None) is None:
+            return None
+        out = distribution_output(dist)
+        if out.shape[0] != obs.shape[0] or not out.requires_grad:
+            return None
+        return out
 
     def _lrpg_record_logs(self) -> None:
         """End of ``train()``: ``train/lambda``, ``train/k1``, ``train/k1_hat``, ``train/robust_*``."""
