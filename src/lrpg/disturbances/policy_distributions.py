@@ -59,9 +59,10 @@ def _actor_critic_distributions(policy: ActorCriticPolicy, obs: torch.Tensor) ->
     if isinstance(dist, sb3_dist.DiagGaussianDistribution):
         return [Independent(Normal(out, torch.ones_like(out) * policy.log_std.exp()), 1)]
     if isinstance(dist, sb3_dist.CategoricalDistribution):
-        return [Categorical(logits=out)]
+        return [Categorical(logits=out, validate_args=False)]
     if isinstance(dist, sb3_dist.MultiCategoricalDistribution):
-        return [Categorical(logits=s) for s in torch.split(out, list(dist.action_dims), dim=1)]
+        splits = torch.split(out, list(dist.action_dims), dim=1)
+        return [Categorical(logits=s, validate_args=False) for s in splits]
     if isinstance(dist, sb3_dist.BernoulliDistribution):
         return [Independent(Bernoulli(logits=out), 1)]
     raise ValueError(f"unsupported SB3 action distribution {type(dist).__name__}")
@@ -110,11 +111,19 @@ def policy_kl(policy: Any, obs: torch.Tensor, obs_other: torch.Tensor) -> torch.
     return kl_between(clean, other)
 
 
+def _kl(p: Distribution, q: Distribution) -> torch.Tensor:
+    if isinstance(p, Categorical) and isinstance(q, Categorical):
+        # sum_u p_u (log p_u - log q_u): torch's version also masks zero probabilities, which
+        # finite logits never produce; this is ~2x faster inside the attack's loop
+        return (p.probs * (p.logits - q.logits)).sum(-1)
+    return torch.distributions.kl_divergence(p, q)
+
+
 def kl_between(p: list[Distribution], q: list[Distribution]) -> torch.Tensor:
     """Sum of the element-wise KLs of two lists from :func:`action_distributions`."""
-    total = torch.distributions.kl_divergence(p[0], q[0])
+    total = _kl(p[0], q[0])
     for p_i, q_i in zip(p[1:], q[1:], strict=True):
-        total = total + torch.distributions.kl_divergence(p_i, q_i)
+        total = total + _kl(p_i, q_i)
     return total
 
 
@@ -126,7 +135,7 @@ def detached(dists: list[Distribution]) -> list[Distribution]:
         if isinstance(inner, Normal):
             new: Distribution = Normal(inner.loc.detach(), inner.scale.detach())
         elif isinstance(inner, Categorical):
-            new = Categorical(logits=inner.logits.detach())
+            new = Categorical(logits=inner.logits.detach(), validate_args=False)
         elif isinstance(inner, Bernoulli):
             new = Bernoulli(logits=inner.logits.detach())
         else:
