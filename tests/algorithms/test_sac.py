@@ -261,3 +261,18 @@ def test_attack_as_design_kernel_receives_the_sac_policy() -> None:
         **dict(SMALL, learning_starts=20),
     ).learn(30)
     assert model.logger.name_to_value["train/robust_loss"] > 0.0
+
+
+def test_same_seed_same_parameters_with_the_robust_term_on() -> None:
+    """The kernel draws from the model's seeded generator: two runs agree bit for bit."""
+    runs = [
+        LRSAC(
+            "MlpPolicy",
+            "Pendulum-v1",
+            robustness=KT(UniformNoise(0.5)),
+            lexicographic={"warmup_fraction": 0.0},
+            **SMALL,
+        ).learn(120)
+        for _ in range(2)
+    ]
+    _assert_same_params(*runs)

@@ -232,3 +232,12 @@ def test_eps_ramp_properties(warmup, ramp, total, eps, fractions) -> None:
             assert value == pytest.approx(eps)
         values.append(value)
     assert values == sorted(values)
+
+
+def test_same_seed_same_parameters_with_the_attack_on() -> None:
+    """The attack draws from the model's seeded generator: two runs agree bit for bit."""
+    runs = [
+        SAPPO("MlpPolicy", _cartpole(), attack_eps=0.5, warmup_fraction=0.0, **SMALL).learn(256)
+        for _ in range(2)
+    ]
+    _assert_same_params(*runs)
