@@ -163,7 +163,7 @@ def vanilla_returns() -> tuple[float, float]:
 def test_lr_a2c_kt_is_robust_on_lava_corridor(vanilla_returns: tuple[float, float]) -> None:
     """Learning test. Pass bar: LR-A2C(K_T)'s clean return is within the 1% tolerance of A2C's (both
     return 1) and its mean return under U[-0.5, 0.5] (200 episodes, common random numbers) is at
-    least 0.12 higher. Measured (seeds 0-1, 40k steps): A2C 0.66-0.67, LR-A2C 0.86-0.87."""
+    least 0.12 higher. Measured (seeds 0 / 1, 40k steps): A2C 0.66 / 0.63, LR-A2C 0.88 / 0.86."""
     clean_v, noisy_v = vanilla_returns
     robust = LRA2C(
         "MlpPolicy", lava_env(8), robustness=KT(UniformNoise(0.5), target="clean"), **A2C_KW
@@ -178,7 +178,8 @@ def test_lr_a2c_kd_is_robust_on_lava_corridor(vanilla_returns: tuple[float, floa
     """Learning test of LR-A2C(K_D) on the Q-A2C critic. Pass bar: clean return within 1% of A2C's
     and noisy return at least 0.1 higher. K_D's gradient carries a factor Q(x, .)^2 <= 1 on this
     corridor (returns in [0, 1]), so the test gives the robust term beta2 = 4 (paper: 1; with 1
-    the gain is +0.04 to +0.1). Measured (seeds 0-1, 40k steps): A2C 0.66-0.67, LR-A2C(K_D) 0.80-0.83."""
+    the gain is +0.02 to +0.05). Measured (seeds 0 / 1, 40k steps): A2C 0.66 / 0.63, LR-A2C(K_D)
+    0.83 / 0.80."""
     clean_v, noisy_v = vanilla_returns
     robust = LRA2C(
         "MlpPolicy",

@@ -178,8 +178,8 @@ def noisy_and_clean_returns(model: PPO, bound: float = 0.5) -> tuple[float, floa
 def test_lr_ppo_is_robust_on_lava_corridor() -> None:
     """Learning test. Pass bar: LR-PPO's clean return is within the 1% tolerance of vanilla PPO's
     (both solve the corridor: return 1) and its mean return under the training kernel U[-0.5, 0.5]
-    (200 episodes, common random numbers) is at least 0.15 higher. Measured (seeds 0-1, 30k steps):
-    vanilla 0.61, LR-PPO 0.96."""
+    (200 episodes, common random numbers) is at least 0.15 higher. Measured (seeds 0 / 1, 30k steps):
+    vanilla 0.54 / 0.55, LR-PPO 0.97 / 0.97."""
     th.set_num_threads(1)
     kw = dict(
         n_steps=32,
