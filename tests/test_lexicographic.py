@@ -156,3 +156,12 @@ def test_lambda_stays_zero_while_k1_does_not_decrease(
     for k1 in sorted(values):
         s.step(k1)
         assert s.lam == 0.0
+
+
+def test_module_doctests() -> None:
+    import doctest
+
+    import lrpg.lexicographic
+
+    result = doctest.testmod(lrpg.lexicographic, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

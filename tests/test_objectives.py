@@ -193,3 +193,12 @@ def test_kt_reuses_a_given_clean_output(target: str) -> None:
     fresh_d = kd.loss(policy, x, q, generator=th.Generator().manual_seed(2))
     reused_d = kd.loss(policy, x, q, generator=th.Generator().manual_seed(2), clean_probs=clean)
     assert reused_d.value == pytest.approx(fresh_d.value, rel=1e-6)
+
+
+def test_module_doctests() -> None:
+    import doctest
+
+    import lrpg.objectives
+
+    result = doctest.testmod(lrpg.objectives, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

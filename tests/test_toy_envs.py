@@ -73,3 +73,12 @@ def test_registered_id_and_invalid_action() -> None:
     assert obs.shape == (3,)
     with pytest.raises(ValueError, match="action"):
         env.unwrapped.step(np.int64(5))
+
+
+def test_module_doctests() -> None:
+    import doctest
+
+    import lrpg.toy_envs
+
+    result = doctest.testmod(lrpg.toy_envs, optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
