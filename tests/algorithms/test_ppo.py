@@ -209,3 +209,24 @@ def test_clean_output_is_read_from_the_minibatch_forward_pass() -> None:
     assert out is not None and out.requires_grad
     assert th.allclose(out, model.policy.get_distribution(obs).distribution.probs)
     assert model._clean_output(th.eye(9)) is None  # not this batch's distribution
+
+
+def test_attack_as_design_kernel_receives_the_policy() -> None:
+    from lrpg.disturbances import KLAttack
+
+    seen: list[object] = []
+
+    class SpyAttack(KLAttack):
+        def perturb(self, obs, policy=None, generator=None):  # type: ignore[no-untyped-def]
+            seen.append(policy)
+            return super().perturb(obs, policy=policy, generator=generator)
+
+    model = LRPPO(
+        "MlpPolicy",
+        lava_env(),
+        robustness=KT(SpyAttack(0.5), target="clean"),
+        lexicographic={"warmup_fraction": 0.0},
+        **SMALL,
+    ).learn(128)
+    assert seen and all(p is model.policy for p in seen)
+    assert model.logger.name_to_value["train/robust_loss"] >= 0.0
