@@ -202,3 +202,19 @@ def test_module_doctests() -> None:
 
     result = doctest.testmod(lrpg.objectives, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(1, 8), st.integers(2, 5), st.floats(-100, 100), st.integers(0, 2**31 - 1))
+def test_kd_is_invariant_to_a_constant_shift_of_q(
+    batch: int, n_actions: int, shift: float, seed: int
+) -> None:
+    # sum_u (pi(x,u) - pi(y,u)) (Q(x,u) + c) = D: both policies sum to 1, so only advantages matter.
+    gen = th.Generator().manual_seed(seed)
+    p = th.softmax(th.randn(batch, n_actions, generator=gen), dim=1).double()
+    q = th.softmax(th.randn(batch, n_actions, generator=gen), dim=1).double()
+    values = th.randn(batch, n_actions, generator=gen).double()
+    kd = KD(Shift(0.0))
+    d = kd.disadvantage(p, q, values)
+    assert th.allclose(kd.disadvantage(p, q, values + shift), d, atol=1e-9)
+    assert th.equal(kd.disadvantage(p, p, values), th.zeros(batch, dtype=th.float64))
