@@ -211,8 +211,8 @@ def test_kd_is_invariant_to_a_constant_shift_of_q(
 ) -> None:
     # sum_u (pi(x,u) - pi(y,u)) (Q(x,u) + c) = D: both policies sum to 1, so only advantages matter.
     gen = th.Generator().manual_seed(seed)
-    p = th.softmax(th.randn(batch, n_actions, generator=gen), dim=1).double()
-    q = th.softmax(th.randn(batch, n_actions, generator=gen), dim=1).double()
+    p = th.softmax(th.randn(batch, n_actions, generator=gen).double(), dim=1)
+    q = th.softmax(th.randn(batch, n_actions, generator=gen).double(), dim=1)
     values = th.randn(batch, n_actions, generator=gen).double()
     kd = KD(Shift(0.0))
     d = kd.disadvantage(p, q, values)
