@@ -8,9 +8,11 @@ T_adv at eps 0.5, 1 and 2 -- with 50 episodes each, twice, side by side in one r
 * loop: the same ``lrpg.evaluate`` on a 1-env VecEnv, i.e. one episode at a time.
 
 Both see the same 50 episodes (seeds 0..49); the clean returns must agree exactly, which the
-script checks. The agent is trained briefly first (``--train-steps`` of PPO with 16 envs; the
-default 100k steps give a partly trained policy that reaches the goal in some episodes), and
-cached in ``--model`` so that reruns time the same agent. Run by hand::
+script checks. The agent is trained first (``--train-steps`` of PPO with 16 envs; the default
+150k steps, about 2 minutes on one core, give a policy that solves LavaGap in about 12 steps),
+and cached in ``--model`` so that reruns time the same agent. The speed-up depends on the
+episode lengths: a wave costs as many sequential policy (and attack) calls as its longest
+episode, the loop as many as all episodes together. Run by hand::
 
     .venv/bin/python benchmarks/bench_evaluation.py
 """
@@ -34,23 +36,25 @@ from lrpg.nets import minigrid_policy_kwargs
 ENV_ID = "MiniGrid-LavaGapS6-v0"
 
 
-def run_protocol(model: PPO, n_envs: int, n_episodes: int, seed: int) -> tuple[dict, float]:
-    """Evaluate every condition; return the results by condition and the total seconds."""
+def run_protocol(model: PPO, n_envs: int, n_episodes: int, seed: int) -> tuple[dict, float, float]:
+    """Evaluate every condition; return the results by condition (wall and process CPU
+    seconds in ``info``) and the total wall and CPU seconds."""
     venv = make_vec_env(ENV_ID, n_envs=n_envs, seed=seed)
-    results, start = {}, time.perf_counter()
+    results, start, cpu_start = {}, time.perf_counter(), time.process_time()
     for name, perturbation in evaluation_protocol(ENV_ID).items():
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         results[name] = evaluate(model, venv, perturbation, n_episodes=n_episodes, seed=seed)
         results[name].info["seconds"] = time.perf_counter() - t0
-    total = time.perf_counter() - start
+        results[name].info["cpu"] = time.process_time() - c0
+    total, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     venv.close()
-    return results, total
+    return results, total, cpu
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--train-steps", type=int, default=100_000)
-    parser.add_argument("--model", default="/tmp/lrpg_bench_lavagap_ppo.zip")
+    parser.add_argument("--train-steps", type=int, default=150_000)
+    parser.add_argument("--model", default="/tmp/lrpg_bench_lavagap_ppo_150k.zip")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
@@ -77,8 +81,8 @@ def main() -> None:
         model.save(args.model)
         print(f"trained PPO for {args.train_steps} steps in {time.perf_counter() - t0:.1f} s")
 
-    batched, t_batched = run_protocol(model, args.episodes, args.episodes, args.seed)
-    looped, t_looped = run_protocol(model, 1, args.episodes, args.seed)
+    batched, t_batched, c_batched = run_protocol(model, args.episodes, args.episodes, args.seed)
+    looped, t_looped, c_looped = run_protocol(model, 1, args.episodes, args.seed)
     np.testing.assert_array_equal(batched["clean"].returns, looped["clean"].returns)
 
     print(
@@ -86,20 +90,22 @@ def main() -> None:
         f"torch threads 1, load average {os.getloadavg()[0]:.2f} at the end"
     )
     print(
-        "\n| condition | mean return (batched) | mean return (loop) | mean length | "
-        "batched s | loop s | ratio |"
+        "\n| condition | mean return (batched / loop) | mean length | longest | "
+        "batched wall s (CPU s) | loop wall s (CPU s) | ratio wall (CPU) |"
     )
     print("|---|---|---|---|---|---|---|")
     for name in batched:
         b, lp = batched[name], looped[name]
         print(
-            f"| {name} | {b.mean:.3f} | {lp.mean:.3f} | {b.mean_length:.1f} | "
-            f"{b.info['seconds']:.2f} | {lp.info['seconds']:.2f} | "
-            f"{lp.info['seconds'] / b.info['seconds']:.1f}x |"
+            f"| {name} | {b.mean:.3f} / {lp.mean:.3f} | {b.mean_length:.1f} | {b.lengths.max()} | "
+            f"{b.info['seconds']:.2f} ({b.info['cpu']:.2f}) | "
+            f"{lp.info['seconds']:.2f} ({lp.info['cpu']:.2f}) | "
+            f"{lp.info['seconds'] / b.info['seconds']:.1f}x ({lp.info['cpu'] / b.info['cpu']:.1f}x) |"
         )
     print(
-        f"| **whole protocol** | | | | {t_batched:.2f} | {t_looped:.2f} | "
-        f"**{t_looped / t_batched:.1f}x** |"
+        f"| **whole protocol** | | | | {t_batched:.2f} ({c_batched:.2f}) | "
+        f"{t_looped:.2f} ({c_looped:.2f}) | "
+        f"**{t_looped / t_batched:.1f}x ({c_looped / c_batched:.1f}x)** |"
     )
 
 
