@@ -85,6 +85,10 @@ class MethodSpec:
 
     def default_options(self) -> dict[str, Any]:
         """Method options stored in the run config (the algorithm's own defaults otherwise)."""
+        if self.robustness is not None and ROBUSTNESS_KINDS[self.robustness][0] == "KT":
+            # the experiments follow the gradient direction of the authors' released code,
+            # which produced the paper's tables: see docs/algorithms.md ("Which K_T gradient")
+            return {"lexicographic": {}, "kt_target": "clean"}
         if self.robustness is not None:
             return {"lexicographic": {}}
         if self.kappa is not None:
@@ -123,6 +127,11 @@ class MethodSpec:
                 raise ValueError(
                     f"method_options.lexicographic of {self.name!r}: {error}"
                 ) from None
+        if "kt_target" in options and options["kt_target"] not in ("paper", "clean"):
+            raise ValueError(
+                f"method_options.kt_target of {self.name!r} must be 'paper' or 'clean', "
+                f"got {options['kt_target']!r}"
+            )
         if "kappa" in options and (
             not isinstance(options["kappa"], (int, float)) or options["kappa"] < 0
         ):
@@ -145,7 +154,10 @@ class MethodSpec:
                 if kernel == "uniform"
                 else GaussianNoise(noise["gaussian_std"])
             )
-            kwargs["robustness"] = getattr(objectives, objective_name)(perturbation)
+            objective_kwargs = {"target": options["kt_target"]} if "kt_target" in options else {}
+            kwargs["robustness"] = getattr(objectives, objective_name)(
+                perturbation, **objective_kwargs
+            )
             kwargs["lexicographic"] = dict(options.get("lexicographic", {}))
         if self.kappa is not None:
             kwargs.update({key: value for key, value in options.items()})
