@@ -283,3 +283,24 @@ def test_attack_on_policy_without_distribution_raises() -> None:
         KLAttack(0.5).perturb(torch.zeros(2, 4))
     with pytest.raises(ValueError, match="critic"):
         CriticAttack(0.5).perturb(torch.zeros(2, 4), policy=dqn.policy)
+
+
+@pytest.mark.parametrize("norm", ["l2", "linf"])
+def test_per_sample_radii(norm: str) -> None:
+    """perturb_radii: sample i stays in its own ball; equal radii reproduce perturb exactly."""
+    policy = hand_built_policy(gym.spaces.Discrete(3))
+    x = torch.randn(30, 16, generator=gen())
+    radii = torch.tensor([0.5, 1.0, 2.0]).repeat(10)
+    attack = KLAttack(1.0, norm=norm)
+    y = attack.perturb_radii(x, radii, policy=policy, generator=gen(2))
+    assert (ball_norm(y - x, norm) <= radii * (1 + 1e-5)).all()
+    assert (ball_norm(y - x, norm) > 0.9 * radii).all()  # the KL maximum is on the boundary
+    same = attack.perturb_radii(x, torch.full((30,), 1.0), policy=policy, generator=gen(2))
+    assert torch.equal(same, attack.perturb(x, policy=policy, generator=gen(2)))
+    assert (
+        KLAttack(0.5).merge_key()
+        == KLAttack(2.0).merge_key()
+        != KLAttack(1.0, norm="linf").merge_key()
+    )
+    with pytest.raises(ValueError, match="radii"):
+        attack.perturb_radii(x, torch.zeros(30), policy=policy)

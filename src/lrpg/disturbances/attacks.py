@@ -61,24 +61,34 @@ class _BallAttack(Perturbation):
             raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
         self.norm = norm
 
-    def project(self, delta: torch.Tensor) -> torch.Tensor:
-        """Project each sample of ``delta`` onto the ball of radius ``eps``."""
+    def project(self, delta: torch.Tensor, eps: float | torch.Tensor | None = None) -> torch.Tensor:
+        """Project each sample of ``delta`` onto the ball of radius ``eps`` (default
+        ``self.eps``; a tensor shaped ``(n, 1, ..., 1)`` gives each sample its own radius)."""
+        eps = self.eps if eps is None else eps
         if self.norm == "linf":
-            return delta.clamp(-self.eps, self.eps)
-        scale = (self.eps / _flat_norm(delta, "l2").clamp_min(1e-30)).clamp(max=1.0)
+            if isinstance(eps, torch.Tensor):
+                return torch.maximum(torch.minimum(delta, eps), -eps)
+            return delta.clamp(-eps, eps)
+        scale = (eps / _flat_norm(delta, "l2").clamp_min(1e-30)).clamp(max=1.0)
         return delta * scale
 
-    def random_delta(self, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+    def random_delta(
+        self,
+        like: torch.Tensor,
+        generator: torch.Generator | None,
+        eps: float | torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """A draw uniform in the ball, per sample (L2: Gaussian direction, radius eps*U^(1/d))."""
+        eps = self.eps if eps is None else eps
         if self.norm == "linf":
-            return (2.0 * sample_like("uniform", like, generator) - 1.0) * self.eps
+            return (2.0 * sample_like("uniform", like, generator) - 1.0) * eps
         direction = sample_like("normal", like, generator)
         direction = direction / _flat_norm(direction, "l2").clamp_min(1e-30)
         dim = like[0].numel()
         u = sample_like(
             "uniform", like.new_empty((like.shape[0],) + (1,) * (like.dim() - 1)), generator
         )
-        return direction * self.eps * u.pow(1.0 / dim)
+        return direction * eps * u.pow(1.0 / dim)
 
     def output_space(self, space: gym.Space) -> gym.Space:
         """The clean bounds widened by ``eps`` (both norms bound every coordinate by eps)."""
@@ -154,6 +164,34 @@ class _GradientAttack(_BallAttack):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """Return the best view found in the ball (detached, same device as ``obs``)."""
+        return self.perturb_radii(obs, None, policy=policy, generator=generator)
+
+    def merge_key(self) -> tuple[Any, ...]:
+        """Attacks with equal keys differ only in ``eps`` and can share one
+        :meth:`perturb_radii` call (the step size is proportional to eps for all of them)."""
+        return (
+            type(self),
+            self.norm,
+            self.steps,
+            self.method,
+            self.noise,
+            self.restarts,
+            self.step_size / self.eps,
+        )
+
+    def perturb_radii(
+        self,
+        obs: torch.Tensor,
+        eps: torch.Tensor | None,
+        policy: Any | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """:meth:`perturb` with radius ``eps[i]`` for sample ``i`` (None: ``self.eps`` for all).
+
+        The step size scales with the radius (``step_size * eps[i] / self.eps``). Used by
+        :func:`lrpg.evaluation.evaluate_protocol` to run T_adv^0.5, T_adv^1 and T_adv^2 as one
+        batched attack.
+        """
         policy = as_policy(policy)
         if isinstance(policy, BasePolicy) and not isinstance(
             policy.observation_space, gym.spaces.Box
@@ -163,18 +201,31 @@ class _GradientAttack(_BallAttack):
                 f"got {policy.observation_space}"
             )
         x = float_copy(obs)
+        radius: float | torch.Tensor = self.eps
+        step: float | torch.Tensor = self.step_size
+        if eps is not None:
+            eps = torch.as_tensor(eps, dtype=x.dtype, device=x.device).reshape(-1)
+            if eps.shape[0] != x.shape[0] or not bool((eps > 0).all()) or not eps.isfinite().all():
+                raise ValueError(
+                    f"eps must hold {x.shape[0]} positive finite radii, got {eps.tolist()}"
+                )
+            radius = eps.reshape((-1,) + (1,) * (x.dim() - 1))
+            step = radius * (self.step_size / self.eps)
         modules = list(policy.modules()) if isinstance(policy, torch.nn.Module) else []
         modes = [m.training for m in modules]
         for m in modules:
             m.training = False
         try:
             if self.restarts > 1:  # every restart is one more copy of the batch
-                x_all = x.repeat((self.restarts,) + (1,) * (x.dim() - 1))
+                repeat = (self.restarts,) + (1,) * (x.dim() - 1)
+                x_all = x.repeat(repeat)
+                if isinstance(radius, torch.Tensor):
+                    radius, step = radius.repeat(repeat), step.repeat(repeat)
             else:
                 x_all = x
             with torch.no_grad():
                 objective = self._objective(policy, x_all)
-            views, values = self._ascend(x_all, objective, generator)
+            views, values = self._ascend(x_all, objective, generator, radius, step)
             if self.restarts == 1:
                 return views
             best = values.reshape(self.restarts, -1).argmax(dim=0)
@@ -189,9 +240,11 @@ class _GradientAttack(_BallAttack):
         x: torch.Tensor,
         objective: Callable[[torch.Tensor], torch.Tensor],
         generator: torch.Generator | None,
+        radius: float | torch.Tensor,
+        step: float | torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Return the best view per sample and its objective value."""
-        delta = self.random_delta(x, generator)
+        delta = self.random_delta(x, generator, radius)
         best_delta = delta.clone()
         best_value = torch.full((x.shape[0],), -torch.inf, dtype=x.dtype, device=x.device)
         shape = (-1,) + (1,) * (x.dim() - 1)
@@ -210,7 +263,7 @@ class _GradientAttack(_BallAttack):
                 rms = _flat_norm(grad, "l2") / grad[0].numel() ** 0.5
                 grad = grad / rms.clamp_min(1e-30)
                 grad = grad + self.noise / (i + 2) * sample_like("normal", grad, generator)
-            delta = self.project(delta + self.step_size * self._direction(grad))
+            delta = self.project(delta + step * self._direction(grad), radius)
         return (x + best_delta).detach(), best_value
 
     def _repr_args(self) -> str:
