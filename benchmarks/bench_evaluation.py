@@ -5,7 +5,9 @@ conditions of Table 4 -- clean, T1 (uniform, bound 2), T2 (Gaussian, std 0.5) an
 T_adv at eps 0.5, 1 and 2 -- with 50 episodes each, twice, side by side in one run:
 
 * batched: ``lrpg.evaluate`` on a 50-env VecEnv (every condition in one wave of 50 episodes);
-* loop: the same ``lrpg.evaluate`` on a 1-env VecEnv, i.e. one episode at a time.
+* loop: the same ``lrpg.evaluate`` on a 1-env VecEnv, i.e. one episode at a time;
+* protocol: ``lrpg.evaluate_protocol`` on a 300-env VecEnv, all six conditions side by side,
+  the three attack radii in one batched call per step.
 
 Both see the same 50 episodes (seeds 0..49); the clean returns must agree exactly, which the
 script checks. The agent is trained first (``--train-steps`` of PPO with 16 envs; the default
@@ -30,7 +32,7 @@ from stable_baselines3 import PPO
 
 from lrpg.disturbances import evaluation_protocol
 from lrpg.envs import make_vec_env
-from lrpg.evaluation import evaluate
+from lrpg.evaluation import evaluate, evaluate_protocol
 from lrpg.nets import minigrid_policy_kwargs
 
 ENV_ID = "MiniGrid-LavaGapS6-v0"
@@ -84,6 +86,17 @@ def main() -> None:
     batched, t_batched, c_batched = run_protocol(model, args.episodes, args.episodes, args.seed)
     looped, t_looped, c_looped = run_protocol(model, 1, args.episodes, args.seed)
     np.testing.assert_array_equal(batched["clean"].returns, looped["clean"].returns)
+    t0, c0 = time.perf_counter(), time.process_time()
+    together = evaluate_protocol(
+        model,
+        lambda n: make_vec_env(ENV_ID, n_envs=n, seed=args.seed),
+        evaluation_protocol(ENV_ID),
+        n_episodes=args.episodes,
+        seed=args.seed,
+    )
+    t_together, c_together = time.perf_counter() - t0, time.process_time() - c0
+    for name in ("clean", "T1", "T2"):  # identical to the batched per-condition runs
+        np.testing.assert_array_equal(together[name].returns, batched[name].returns)
 
     print(
         f"\nmachine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -106,6 +119,11 @@ def main() -> None:
         f"| **whole protocol** | | | | {t_batched:.2f} ({c_batched:.2f}) | "
         f"{t_looped:.2f} ({c_looped:.2f}) | "
         f"**{t_looped / t_batched:.1f}x ({c_looped / c_batched:.1f}x)** |"
+    )
+    print(
+        f"\nevaluate_protocol (all conditions at once): {t_together:.2f} s ({c_together:.2f} CPU s), "
+        f"**{t_looped / t_together:.1f}x ({c_looped / c_together:.1f}x)** faster than the loop; "
+        "mean returns " + ", ".join(f"{name} {r.mean:.3f}" for name, r in together.items())
     )
 
 
