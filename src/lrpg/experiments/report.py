@@ -410,6 +410,7 @@ def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> 
     import matplotlib.pyplot as plt
 
     written = []
+    colors = {m: f"C{i % 10}" for i, m in enumerate(sorted(curves["method"].unique()))}
     for env_id, env_curves in curves.groupby("env_id"):
         fig, ax = plt.subplots(figsize=(6, 4))
         for method, group in env_curves.groupby("method"):
@@ -424,8 +425,9 @@ def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> 
                 if len(values) > 1
                 else 0 * mean
             )
-            ax.plot(grid, mean, label=f"{method} (n={len(values)})")
-            ax.fill_between(grid, mean - half, mean + half, alpha=0.2)
+            color = colors[method]
+            ax.plot(grid, mean, color=color, label=f"{method} (n={len(values)})")
+            ax.fill_between(grid, mean - half, mean + half, color=color, alpha=0.2)
         ax.set_xlabel("timesteps")
         ax.set_ylabel("episode return (training)")
         ax.set_title(ENV_SHORT.get(env_id, env_id))
@@ -447,6 +449,8 @@ def plot_utility_robustness(entries: pd.DataFrame, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     written = []
+    methods = sorted(entries["method"].unique())
+    colors = {m: f"C{i % 10}" for i, m in enumerate(methods)}  # one colour per method, all panels
     for env_id, env_entries in entries.groupby("env_id"):
         clean = env_entries[env_entries["condition"] == "clean"].set_index("method")["median"]
         perturbed = [c for c in env_entries["condition"].unique() if c != "clean"]
@@ -462,7 +466,13 @@ def plot_utility_robustness(entries: pd.DataFrame, out: Path) -> list[Path]:
                     continue
                 err = [[row.regret - row.regret_low], [row.regret_high - row.regret]]
                 ax.errorbar(
-                    clean[row.method], row.regret, yerr=err, fmt="o", capsize=3, label=row.method
+                    clean[row.method],
+                    row.regret,
+                    yerr=err,
+                    fmt="o",
+                    capsize=3,
+                    color=colors[row.method],
+                    label=row.method,
                 )
             ax.set_title(condition_label(condition))
             ax.set_xlabel("utility: clean return")
