@@ -37,6 +37,7 @@ _LAZY: dict[str, str] = {
     # evaluation
     "evaluate": "lrpg.evaluation",
     "robustness_regret_estimate": "lrpg.evaluation",
+    "evaluate_protocol": "lrpg.evaluation",
     # algorithms and objectives
     "LexicographicState": "lrpg.lexicographic",
     "LexicographicConfig": "lrpg.lexicographic",
