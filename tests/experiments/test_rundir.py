@@ -72,3 +72,26 @@ def test_diff_keys_nested():
         "d",
         "e",
     }
+
+
+def test_a_run_written_by_a_live_process_is_refused(tmp_path: Path):
+    import json
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    run = RunDir(tmp_path / "run")
+    with run.locked():
+        assert json.loads(run.lock_path.read_text())["pid"] == os.getpid()
+        with pytest.raises(ValueError, match=r"is being written by pid \d+"):
+            with RunDir(tmp_path / "run").locked():
+                pass
+    assert not run.lock_path.exists()  # released
+    # a lock left behind by a process that died (SIGKILL) is taken over
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
+    run.lock_path.write_text(json.dumps({"host": socket.gethostname(), "pid": int(dead.stdout)}))
+    with run.locked():
+        assert json.loads(run.lock_path.read_text())["pid"] == os.getpid()

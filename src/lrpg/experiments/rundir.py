@@ -21,12 +21,14 @@ not deleted, to ``<sweep>/_aborted/`` and the run starts again from scratch.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
+import socket
 import tempfile
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -168,6 +170,42 @@ class RunDir:
         shutil.move(str(self.path), str(destination))
         return destination
 
+    @property
+    def lock_path(self) -> Path:
+        """``.<run name>.lock`` beside the run directory (outside it: archiving moves the run)."""
+        return self.path.parent / f".{self.path.name}.lock"
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[None]:
+        """Hold the run's lock file while writing to it, so two processes (a sweep started twice)
+        never write one run at once. A lock left by a dead process on this host is taken over.
+
+        :raises ValueError: another live process holds the lock.
+        """
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        owner = {"host": socket.gethostname(), "pid": os.getpid()}
+        for _ in range(2):
+            try:
+                fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                holder = _read_lock(self.lock_path)
+                if holder is not None and _is_alive(holder):
+                    raise ValueError(
+                        f"run {str(self.path)!r} is being written by pid {holder.get('pid')} on "
+                        f"{holder.get('host')!r} (lock {str(self.lock_path)!r}); not touching it"
+                    ) from None
+                self.lock_path.unlink(missing_ok=True)  # stale: its process is gone
+                continue
+            with os.fdopen(fd, "w") as handle:
+                json.dump(owner, handle)
+            break
+        else:  # pragma: no cover - another process re-created the lock in between
+            raise ValueError(f"could not take the lock {str(self.lock_path)!r}")
+        try:
+            yield
+        finally:
+            self.lock_path.unlink(missing_ok=True)
+
     def claim(self, config: Mapping[str, Any]) -> str:
         """Prepare the directory for ``config`` and return the state to resume from.
 
@@ -207,3 +245,23 @@ def diff_keys(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> s
 
 
 _MISSING = object()
+
+
+def _read_lock(path: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None  # vanished or half-written: treated as stale
+
+
+def _is_alive(holder: Mapping[str, Any]) -> bool:
+    """Whether a lock's process still runs (locks from other hosts are assumed alive)."""
+    if holder.get("host") != socket.gethostname():
+        return True
+    try:
+        os.kill(int(holder["pid"]), 0)
+    except (KeyError, TypeError, ValueError, ProcessLookupError):
+        return False
+    except PermissionError:
+        return True
+    return True

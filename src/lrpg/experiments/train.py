@@ -153,9 +153,14 @@ def execute_run(
     Safe to call again after a crash at any point: only complete files are ever in place, and
     the ``DONE`` marker is written last.
     """
+    run = RunDir(run_path)
+    with run.locked():
+        return _execute_locked(config, run, progress)
+
+
+def _execute_locked(config: Mapping[str, Any], run: RunDir, progress: bool) -> dict[str, Any]:
     from lrpg.experiments.protocol import evaluate_agent
 
-    run = RunDir(run_path)
     state = run.claim(config)
     summary: dict[str, Any] = {"run": str(run.path), "resumed_from": state}
     if state == "done":
