@@ -38,6 +38,8 @@ from stable_baselines3.common.distributions import (
     Distribution,
     MultiCategoricalDistribution,
 )
+from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
+from torch.nn import functional as F
 
 from lrpg.disturbances.base import Perturbation
 
@@ -47,14 +49,38 @@ OutputFn = Callable[[Any, torch.Tensor], torch.Tensor]
 
 @dataclass
 class RobustLoss:
-    """A robust loss on one batch: the scalar to minimise and float diagnostics for the logger."""
+    """A robust loss on one batch: the scalar to minimise, its value and diagnostics on demand.
+
+    ``value`` and ``diagnostics`` are read from the tensors only when asked for: a training loop
+    that calls the objective once per minibatch and logs ``loss.detach()`` itself (as
+    :class:`lrpg.algorithms._lrpg.LexicographicMixin` does, once per ``train()``) pays for
+    neither the host reads nor the diagnostic arithmetic.
+    """
 
     loss: torch.Tensor
     """Scalar tensor (mean over the batch) carrying the gradient chosen by the objective."""
-    value: float
-    """The objective's value on the batch (same number as ``loss``, detached)."""
-    diagnostics: dict[str, float] = field(default_factory=dict)
-    """Extra numbers, e.g. the mean total-variation distance between pi(x) and pi(y)."""
+    diagnostic_tensors: Callable[[], dict[str, torch.Tensor]] | None = field(
+        default=None, repr=False
+    )
+    """Computes the diagnostics as scalar tensors (called without gradient, at most once)."""
+    _diagnostics: dict[str, float] | None = field(default=None, init=False, repr=False)
+
+    @property
+    def value(self) -> float:
+        """The objective's value on the batch (``loss`` as a float)."""
+        return self.loss.item()
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """Extra numbers, e.g. K_T's ``mean_abs_diff`` (the mean total-variation distance)."""
+        if self._diagnostics is None:
+            if self.diagnostic_tensors is None:
+                self._diagnostics = {}
+            else:
+                with torch.no_grad():
+                    tensors = self.diagnostic_tensors()
+                self._diagnostics = {key: t.item() for key, t in tensors.items()}
+        return self._diagnostics
 
 
 def distribution_output(distribution: Distribution) -> torch.Tensor:
@@ -71,13 +97,38 @@ def distribution_output(distribution: Distribution) -> torch.Tensor:
     return distribution.mode()
 
 
+def _categorical_probs(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
+    """``policy.get_distribution(obs).distribution.probs`` for a Categorical policy, cheaper.
+
+    The same operations in the same order as SB3's ``get_distribution`` (actor path only:
+    features, ``forward_actor``, ``action_net``) and torch's ``Categorical`` (``logits -
+    logsumexp``, then ``softmax``), so the result is bit-for-bit the same; what is skipped is the
+    distribution objects and their argument validation, a measurable share of a small network's
+    forward pass (``docs/performance.md``). ``policy.action_dist`` is left untouched (it keeps
+    the distribution of the policy's last own forward pass).
+    """
+    features = BaseModel.extract_features(policy, obs, policy.pi_features_extractor)
+    logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
+    return F.softmax(logits - logits.logsumexp(dim=-1, keepdim=True), dim=-1)
+
+
 def policy_output(policy: Any, obs: torch.Tensor) -> torch.Tensor:
     """Default ``output_fn``: probabilities or mean actions of ``policy`` at ``obs``.
 
     Works with SB3's actor-critic policies (anything with ``get_distribution``) and with SAC's
     ``Actor`` (anything with ``get_action_dist_params``; the mean is tanh-squashed as SAC's
-    actions are). Pass your own ``output_fn`` for other policy types.
+    actions are). Pass your own ``output_fn`` for other policy types. SB3 actor-critic policies
+    with a Categorical distribution and upstream's ``get_distribution`` take a shorter path
+    with the same result (:func:`_categorical_probs`).
     """
+    if (
+        isinstance(policy, ActorCriticPolicy)
+        and isinstance(policy.action_dist, CategoricalDistribution)
+        and type(policy).get_distribution is ActorCriticPolicy.get_distribution
+        and type(policy)._get_action_dist_from_latent
+        is ActorCriticPolicy._get_action_dist_from_latent
+    ):
+        return _categorical_probs(policy, obs)
     if hasattr(policy, "get_distribution"):
         return distribution_output(policy.get_distribution(obs))
     if hasattr(policy, "get_action_dist_params"):
@@ -168,12 +219,12 @@ class KT:
             per_sample = self.distance(out_x, out_y.detach())
         else:
             per_sample = self.distance(out_x.detach(), out_y)
-        loss = per_sample.mean()
-        with torch.no_grad():
-            diagnostics = {
-                "mean_abs_diff": (out_x - out_y).abs().sum(dim=-1).mul(0.5).mean().item()
-            }
-        return RobustLoss(loss=loss, value=loss.item(), diagnostics=diagnostics)
+        return RobustLoss(
+            loss=per_sample.mean(),
+            diagnostic_tensors=lambda: {
+                "mean_abs_diff": (out_x - out_y).abs().sum(dim=-1).mul(0.5).mean()
+            },
+        )
 
     def loss(
         self,
@@ -257,11 +308,9 @@ class KD:
     ) -> RobustLoss:
         """K_D from the action probabilities at ``x`` and ``y`` and ``Q(x, .)``."""
         d = self.disadvantage(probs_x, probs_y, q_values)
-        loss = 0.5 * d.pow(2).mean()
         return RobustLoss(
-            loss=loss,
-            value=loss.item(),
-            diagnostics={"mean_abs_disadvantage": d.abs().mean().item()},
+            loss=0.5 * d.pow(2).mean(),
+            diagnostic_tensors=lambda: {"mean_abs_disadvantage": d.abs().mean()},
         )
 
     def loss(

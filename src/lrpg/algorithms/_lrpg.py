@@ -80,7 +80,7 @@ class LexicographicMixin:
         self.robustness = robustness
         self.lexicographic = LexicographicConfig.from_value(lexicographic)
         self.lexicographic_state = LexicographicState(self.lexicographic)
-        self._lrpg_logs: dict[str, list[float]] = {}
+        self._lrpg_logs: dict[str, list[float | th.Tensor]] = {}
 
     def _setup_lrpg(self) -> None:
         """Build what is not saved: the kernel's generator and, for K_D, the Q head."""
@@ -105,8 +105,16 @@ class LexicographicMixin:
         total = getattr(self, "_total_timesteps", 0)
         return self.lexicographic_state.robust_active(self.num_timesteps, total)
 
-    def _log(self, key: str, value: float) -> None:
-        self._lrpg_logs.setdefault(key, []).append(float(value))
+    def _log(self, key: str, value: float | th.Tensor) -> None:
+        """Keep ``value`` for this ``train()``'s mean; a tensor stays a tensor until recording.
+
+        Tensors (e.g. the robust loss of each minibatch, detached) are read back in one
+        operation by :meth:`_lrpg_record_logs`, not one host read per minibatch.
+        """
+        if isinstance(value, th.Tensor):
+            self._lrpg_logs.setdefault(key, []).append(value.detach())
+        else:
+            self._lrpg_logs.setdefault(key, []).append(float(value))
 
     def _lrpg_begin_train(self) -> None:
         """Start of ``train()``: clear the logs; with ``k1_estimate="return"``, one step of eq. 1."""
@@ -152,7 +160,7 @@ class LexicographicMixin:
             q_taken = q_values.gather(1, actions.long().reshape(-1, 1)).flatten()
             q_loss = F.mse_loss(rollout_data.returns, q_taken)
             terms.append(self.vf_coef * q_loss)
-            self._log("q_loss", q_loss.item())
+            self._log("q_loss", q_loss)
 
         if not active:
             self._log("robust_weight", 0.0)
@@ -175,7 +183,7 @@ class LexicographicMixin:
                 clean_output=clean_output,
             )
         terms.append(robust_weight * robust.loss)
-        self._log("robust_loss", robust.value)
+        self._log("robust_loss", robust.loss)
         self._log("robust_weight", robust_weight)
         return ExtraLoss(
             term=th.stack(terms).sum() if len(terms) > 1 else terms[0], k1_weight=k1_weight
@@ -207,7 +215,16 @@ class LexicographicMixin:
         if state.k1_hat is not None:
             self.logger.record("train/k1_hat", state.k1_hat)
         for key, values in self._lrpg_logs.items():
-            self.logger.record(f"train/{key}", float(np.mean(values)))
+            self.logger.record(f"train/{key}", float(np.mean(_as_floats(values))))
+
+
+def _as_floats(values: list[float | th.Tensor]) -> list[float]:
+    """The logged values as floats; scalar tensors are read back together (one stack)."""
+    if not any(isinstance(v, th.Tensor) for v in values):
+        return values  # type: ignore[return-value]
+    if all(isinstance(v, th.Tensor) for v in values):
+        return th.stack(values).tolist()  # type: ignore[arg-type]
+    return [v.item() if isinstance(v, th.Tensor) else v for v in values]
 
 
 def add_q_head(policy: Any, n_actions: int, learning_rate: float) -> None:

@@ -233,11 +233,11 @@ class LRPPO(LexicographicMixin, PPO):
 
                 entropy_losses.append(entropy_loss.item())
 
-                loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-
                 # --- LRPG --- the combined loss of eq. 8 (upstream's loss when _extra_loss returns None)
                 extra = self._extra_loss(rollout_data, actions, policy_loss)
-                if extra is not None:
+                if extra is None:
+                    loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+                else:
                     loss = (
                         extra.k1_weight * (policy_loss + self.ent_coef * entropy_loss)
                         + self.vf_coef * value_loss
