@@ -18,7 +18,8 @@ keeps the best iterate per sample, so the result is never worse than its random 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -43,6 +44,35 @@ from lrpg.disturbances.policy_distributions import (
 
 NORMS = ("l2", "linf")
 METHODS = ("sgld", "pgd")
+
+#: Batches smaller than this run the attack with oneDNN (mkldnn) switched off on the CPU.
+#: Measured on the Table 2 CNN (benchmarks/bench_evaluation.py, docs/performance.md): one KL
+#: attack takes ~11-17 ms with oneDNN at batch 2-12 and ~5-9 ms with the native convolution;
+#: from batch ~16 on oneDNN is as fast or faster (2.4x at 150). At batch 1 PyTorch does not
+#: use oneDNN anyway, so one-sample attacks are unaffected.
+NATIVE_CONV_BELOW = 16
+
+
+@contextlib.contextmanager
+def _native_convolutions(x: torch.Tensor) -> Iterator[None]:
+    """Switch oneDNN off for the CPU batch ``x`` if it is small; restore the flag afterwards.
+
+    Only ``torch.backends.mkldnn.enabled`` is touched (not the other oneDNN settings), and
+    only when it is on, so a caller's choice is kept. The native kernels round differently
+    (relative differences ~1e-7 in the views), never by more than float32 accumulation order.
+    """
+    if (
+        x.device.type != "cpu"
+        or x.shape[0] >= NATIVE_CONV_BELOW
+        or not torch.backends.mkldnn.enabled
+    ):
+        yield
+        return
+    torch.backends.mkldnn.enabled = False
+    try:
+        yield
+    finally:
+        torch.backends.mkldnn.enabled = True
 
 
 def _flat_norm(t: torch.Tensor, norm: str) -> torch.Tensor:
@@ -223,9 +253,10 @@ class _GradientAttack(_BallAttack):
                     radius, step = radius.repeat(repeat), step.repeat(repeat)
             else:
                 x_all = x
-            with torch.no_grad():
-                objective = self._objective(policy, x_all)
-            views, values = self._ascend(x_all, objective, generator, radius, step)
+            with _native_convolutions(x_all):
+                with torch.no_grad():
+                    objective = self._objective(policy, x_all)
+                views, values = self._ascend(x_all, objective, generator, radius, step)
             if self.restarts == 1:
                 return views
             best = values.reshape(self.restarts, -1).argmax(dim=0)

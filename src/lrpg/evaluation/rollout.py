@@ -22,6 +22,7 @@ restored when ``evaluate`` returns). ``n_envs=1`` is the one-episode-at-a-time l
 from __future__ import annotations
 
 import contextlib
+import types
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, unwrap_vec_normalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from tqdm.auto import tqdm
 
 from lrpg.disturbances.base import Perturbation, check_positive_int
@@ -164,11 +166,39 @@ class _Pausable(gym.Wrapper):
         return self._last, reward, terminated, truncated, info
 
 
+def _step_running(venv: DummyVecEnv) -> VecEnvStepReturn:
+    """``DummyVecEnv.step_wait`` that skips the paused slots (installed by :func:`_pausable_slots`).
+
+    A paused slot's step is what :class:`_Pausable` would return -- its observation buffer
+    already holds the last observation, reward 0, not done, an info with
+    ``TimeLimit.truncated=False`` -- without the per-slot Python call. The running slots are
+    stepped exactly as SB3 does. The infos are copied one level deep instead of
+    ``copy.deepcopy`` (each step's info dicts are fresh), which for 300 slots was ~7% of a
+    protocol run (docs/performance.md).
+    """
+    for k, env in enumerate(venv.envs):
+        if env.paused:
+            venv.buf_rews[k], venv.buf_dones[k] = 0.0, False
+            venv.buf_infos[k] = {"TimeLimit.truncated": False}
+            continue
+        obs, venv.buf_rews[k], terminated, truncated, venv.buf_infos[k] = env.step(venv.actions[k])
+        venv.buf_dones[k] = terminated or truncated
+        venv.buf_infos[k]["TimeLimit.truncated"] = truncated and not terminated
+        if venv.buf_dones[k]:
+            venv.buf_infos[k]["terminal_observation"] = obs
+            obs, venv.reset_infos[k] = env.reset()
+        venv._save_obs(k, obs)
+    infos = [dict(info) for info in venv.buf_infos]
+    return venv._obs_from_buf(), np.copy(venv.buf_rews), np.copy(venv.buf_dones), infos
+
+
 @contextlib.contextmanager
 def _pausable_slots(venv: VecEnv) -> Iterator[list[_Pausable] | None]:
     """Wrap the sub-envs of the DummyVecEnv under ``venv`` in :class:`_Pausable`; restore them.
 
-    Yields None (nothing to pause) for other VecEnvs, e.g. SubprocVecEnv.
+    A plain DummyVecEnv (``step_wait`` not overridden) also gets :func:`_step_running` as its
+    ``step_wait`` for the duration. Yields None (nothing to pause) for other VecEnvs, e.g.
+    SubprocVecEnv.
     """
     inner = venv
     while hasattr(inner, "venv"):
@@ -178,9 +208,14 @@ def _pausable_slots(venv: VecEnv) -> Iterator[list[_Pausable] | None]:
         return
     originals = list(inner.envs)
     inner.envs = [_Pausable(env) for env in originals]
+    patched = type(inner).step_wait is DummyVecEnv.step_wait and "step_wait" not in vars(inner)
+    if patched:
+        inner.step_wait = types.MethodType(_step_running, inner)  # type: ignore[method-assign]
     try:
         yield inner.envs
     finally:
+        if patched:
+            del inner.step_wait
         inner.envs = originals
 
 
