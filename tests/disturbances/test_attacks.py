@@ -15,9 +15,10 @@ from minigrid.wrappers import ImgObsWrapper
 from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.policies import ActorCriticPolicy
-from torch.distributions import Normal, kl_divergence
+from torch.distributions import Categorical, Normal, kl_divergence
 
 from lrpg.disturbances import CriticAttack, KLAttack, RandomAttack, action_distributions, policy_kl
+from lrpg.disturbances.attacks import NATIVE_CONV_BELOW
 
 BOX16 = gym.spaces.Box(-10.0, 10.0, (16,), np.float32)
 
@@ -304,3 +305,40 @@ def test_per_sample_radii(norm: str) -> None:
     )
     with pytest.raises(ValueError, match="radii"):
         attack.perturb_radii(x, torch.zeros(30), policy=policy)
+
+
+class _OneDNNRecorder:
+    """A linear categorical policy that records oneDNN's flag at every evaluation."""
+
+    def __init__(self, fail: bool = False) -> None:
+        self.weight = torch.randn(16, 3, generator=gen())
+        self.seen: list[bool] = []
+        self.fail = fail
+
+    def action_distributions(self, obs: torch.Tensor) -> list[Categorical]:
+        self.seen.append(torch.backends.mkldnn.enabled)
+        if self.fail and len(self.seen) > 1:
+            raise RuntimeError("boom")
+        return [Categorical(logits=obs @ self.weight)]
+
+
+@pytest.mark.parametrize(
+    "batch, onednn", [(1, False), (NATIVE_CONV_BELOW - 1, False), (NATIVE_CONV_BELOW, True)]
+)
+def test_small_attack_batches_run_without_onednn(batch: int, onednn: bool) -> None:
+    """Batches below NATIVE_CONV_BELOW attack with oneDNN off (faster convolutions there);
+    the flag is restored afterwards, also on error, and a caller's 'off' is kept."""
+    assert torch.backends.mkldnn.enabled
+    x = torch.randn(batch, 16, generator=gen())
+    policy = _OneDNNRecorder()
+    KLAttack(1.0, steps=3).perturb(x, policy=policy, generator=gen())
+    assert len(policy.seen) == 5 and set(policy.seen) == {onednn}  # reference + 4 iterates
+    assert torch.backends.mkldnn.enabled
+    with pytest.raises(RuntimeError, match="boom"):
+        KLAttack(1.0).perturb(x, policy=_OneDNNRecorder(fail=True), generator=gen())
+    assert torch.backends.mkldnn.enabled
+    with torch.backends.mkldnn.flags(enabled=False):
+        policy = _OneDNNRecorder()
+        KLAttack(1.0, steps=2).perturb(x, policy=policy, generator=gen())
+        assert set(policy.seen) == {False} and not torch.backends.mkldnn.enabled
+    assert torch.backends.mkldnn.enabled
