@@ -46,10 +46,10 @@ NORMS = ("l2", "linf")
 METHODS = ("sgld", "pgd")
 
 #: Batches smaller than this run the attack with oneDNN (mkldnn) switched off on the CPU.
-#: Measured on the Table 2 CNN (benchmarks/bench_evaluation.py, docs/performance.md): one KL
-#: attack takes ~11-17 ms with oneDNN at batch 2-12 and ~5-9 ms with the native convolution;
-#: from batch ~16 on oneDNN is as fast or faster (2.4x at 150). At batch 1 PyTorch does not
-#: use oneDNN anyway, so one-sample attacks are unaffected.
+#: Measured on the Table 2 CNN (benchmarks/bench_attack_conv.py, docs/performance.md): one KL
+#: attack takes ~11-12 ms with oneDNN at batch 2-12 and ~5-7 ms with the native convolution;
+#: from batch 16 on oneDNN is as fast or faster (2.2x at 150). At batch 1 PyTorch does not
+#: use oneDNN anyway (bit-identical views), so one-sample attacks are unaffected.
 NATIVE_CONV_BELOW = 16
 
 
@@ -59,7 +59,8 @@ def _native_convolutions(x: torch.Tensor) -> Iterator[None]:
 
     Only ``torch.backends.mkldnn.enabled`` is touched (not the other oneDNN settings), and
     only when it is on, so a caller's choice is kept. The native kernels round differently
-    (relative differences ~1e-7 in the views), never by more than float32 accumulation order.
+    (on the Table 2 CNN the views differ from oneDNN's by at most 1e-6 to 4e-5 at batches
+    3-150); no return of the evaluation benchmark changed.
     """
     if (
         x.device.type != "cpu"
