@@ -2,8 +2,10 @@
 
 Measures environment steps per second of ``learn()`` for
 
-* MiniGrid-LavaGapS6-v0 (Table 6 / Table 3 hyperparameters, MiniGrid CNN): PPO, LRPPO(K_T^u),
-  SAPPO(kappa=1) and A2C, LRA2C(K_T^u), LRA2C(K_D);
+* MiniGrid-LavaGapS6-v0 (Table 6 / Table 3 hyperparameters, MiniGrid CNN): PPO, LRPPO(K_T^u)
+  with eq. 7's gradient (``target="paper"``, the default) and with the authors' direction
+  (``target="clean"``, what the experiments train with), SAPPO(kappa=1) and A2C, LRA2C(K_T^u),
+  LRA2C(K_D);
 * LunarLanderContinuous (the SAC table's hyperparameters, VecNormalize): SAC, LRSAC(K_T^u);
 
 with the robust term active for every measured step (``warmup_fraction=0``) and one torch
@@ -91,6 +93,17 @@ def ppo_group(seed: int) -> list[Entry]:
                 "MlpPolicy",
                 _env(LAVAGAP, hp, seed),
                 robustness=KT(design_kernel(LAVAGAP, "uniform")),
+                lexicographic=no_warmup,
+                **common,
+            ),
+            baseline="PPO",
+        ),
+        Entry(
+            "LRPPO(K_T^u, clean)",
+            lambda: LRPPO(
+                "MlpPolicy",
+                _env(LAVAGAP, hp, seed),
+                robustness=KT(design_kernel(LAVAGAP, "uniform"), target="clean"),
                 lexicographic=no_warmup,
                 **common,
             ),
@@ -200,7 +213,7 @@ def measure(entries: list[Entry], warm: int, steps: int, rounds: int) -> None:
             wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
             entry.wall.append(steps / wall)
             entry.cpu.append(steps / cpu)
-            print(f"  round {r + 1}: {entry.name:<16} {steps / wall:8.1f} steps/s", file=sys.stderr)
+            print(f"  round {r + 1}: {entry.name:<20} {steps / wall:8.1f} steps/s", file=sys.stderr)
 
 
 def _ratios(entry: Entry, base: Entry, attr: str) -> list[float]:
