@@ -7,8 +7,6 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3 import A2C
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from lrpg.algorithms.a2c import LRA2C
@@ -16,29 +14,9 @@ from lrpg.disturbances import UniformNoise
 from lrpg.evaluation import evaluate
 from lrpg.objectives import KD, KT
 from lrpg.toy_envs import LavaCorridor
+from sb3_testing import RolloutSnapshots, assert_same_params, lava_env, states_equal
 
 SMALL = dict(n_steps=8, seed=3, device="cpu")
-
-
-def lava_env(n_envs: int = 2, seed: int = 0):  # noqa: ANN201
-    return make_vec_env(LavaCorridor, n_envs=n_envs, seed=seed)
-
-
-def params_equal(a: th.nn.Module, b: th.nn.Module) -> bool:
-    sa, sb = a.state_dict(), b.state_dict()
-    return sa.keys() == sb.keys() and all(th.equal(sa[k], sb[k]) for k in sa)
-
-
-class Snapshots(BaseCallback):
-    def __init__(self) -> None:
-        super().__init__()
-        self.states: list[dict[str, th.Tensor]] = []
-
-    def _on_rollout_start(self) -> None:
-        self.states.append({k: v.clone() for k, v in self.model.policy.state_dict().items()})
-
-    def _on_step(self) -> bool:
-        return True
 
 
 @pytest.mark.parametrize("use_rms_prop", [True, False])
@@ -46,12 +24,12 @@ def test_bit_for_bit_with_a2c_without_robustness(use_rms_prop: bool) -> None:
     kw = dict(n_steps=5, seed=11, device="cpu", use_rms_prop=use_rms_prop, normalize_advantage=True)
     upstream = A2C("MlpPolicy", "CartPole-v1", **kw).learn(400)
     ours = LRA2C("MlpPolicy", "CartPole-v1", **kw).learn(400)
-    assert params_equal(upstream.policy, ours.policy)
+    assert_same_params(upstream, ours)
 
 
 def test_warmup_is_bit_for_bit_then_the_robust_term_changes_the_update() -> None:
     # 10 updates at num_timesteps = 16, 32, ..., 160; warm-up 0.3: robust from the 4th update on.
-    upstream_snaps, ours_snaps = Snapshots(), Snapshots()
+    upstream_snaps, ours_snaps = RolloutSnapshots(), RolloutSnapshots()
     A2C("MlpPolicy", lava_env(), **SMALL).learn(160, callback=upstream_snaps)
     model = LRA2C(
         "MlpPolicy",
@@ -61,8 +39,7 @@ def test_warmup_is_bit_for_bit_then_the_robust_term_changes_the_update() -> None
         **SMALL,
     ).learn(160, callback=ours_snaps)
     equal = [
-        all(th.equal(a[k], b[k]) for k in a)
-        for a, b in zip(upstream_snaps.states, ours_snaps.states, strict=True)
+        states_equal(a, b) for a, b in zip(upstream_snaps.states, ours_snaps.states, strict=True)
     ]
     assert equal == [True] * 4 + [False] * 6
     assert model.lexicographic_state.n_updates == 7

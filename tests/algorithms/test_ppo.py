@@ -8,7 +8,7 @@ import pytest
 import torch as th
 from gymnasium import spaces
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -18,44 +18,22 @@ from lrpg.evaluation import evaluate
 from lrpg.lexicographic import LexicographicConfig
 from lrpg.objectives import KD, KT
 from lrpg.toy_envs import LavaCorridor
+from sb3_testing import RolloutSnapshots, assert_same_params, lava_env, states_equal
 
 SMALL = dict(n_steps=32, batch_size=32, n_epochs=2, seed=3, device="cpu")
-
-
-def lava_env(n_envs: int = 2, seed: int = 0):  # noqa: ANN201
-    return make_vec_env(LavaCorridor, n_envs=n_envs, seed=seed)
-
-
-def params_equal(a: th.nn.Module, b: th.nn.Module) -> bool:
-    sa, sb = a.state_dict(), b.state_dict()
-    return sa.keys() == sb.keys() and all(th.equal(sa[k], sb[k]) for k in sa)
-
-
-class Snapshots(BaseCallback):
-    """Copies of the policy parameters at the start of every rollout (i.e. after each train())."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.states: list[dict[str, th.Tensor]] = []
-
-    def _on_rollout_start(self) -> None:
-        self.states.append({k: v.clone() for k, v in self.model.policy.state_dict().items()})
-
-    def _on_step(self) -> bool:
-        return True
 
 
 def test_bit_for_bit_with_ppo_without_robustness() -> None:
     kw = dict(n_steps=64, batch_size=32, n_epochs=3, seed=5, device="cpu")
     upstream = PPO("MlpPolicy", "CartPole-v1", **kw).learn(512)
     ours = LRPPO("MlpPolicy", "CartPole-v1", **kw).learn(512)
-    assert params_equal(upstream.policy, ours.policy)
+    assert_same_params(upstream, ours)
     assert ours.robustness is None and ours.lexicographic_state.n_updates == 0
 
 
 def test_warmup_is_bit_for_bit_then_the_robust_term_changes_the_update() -> None:
     # 10 updates at num_timesteps = 64, 128, ..., 640; warm-up 1/2: robust from the 6th update on.
-    upstream_snaps, ours_snaps = Snapshots(), Snapshots()
+    upstream_snaps, ours_snaps = RolloutSnapshots(), RolloutSnapshots()
     PPO("MlpPolicy", lava_env(), **SMALL).learn(640, callback=upstream_snaps)
     model = LRPPO(
         "MlpPolicy",
@@ -65,8 +43,7 @@ def test_warmup_is_bit_for_bit_then_the_robust_term_changes_the_update() -> None
         **SMALL,
     ).learn(640, callback=ours_snaps)
     equal = [
-        all(th.equal(a[k], b[k]) for k in a)
-        for a, b in zip(upstream_snaps.states, ours_snaps.states, strict=True)
+        states_equal(a, b) for a, b in zip(upstream_snaps.states, ours_snaps.states, strict=True)
     ]
     # snapshot i is taken after i updates (snapshot 0: initial parameters)
     assert equal == [True] * 6 + [False] * 4
@@ -112,7 +89,7 @@ def test_save_load_predict_same_actions(tmp_path) -> None:  # noqa: ANN001
     assert np.array_equal(
         model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
     )
-    assert params_equal(model.policy, loaded.policy)
+    assert_same_params(model, loaded)
     assert loaded.lexicographic_state.state_dict() == model.lexicographic_state.state_dict()
     assert loaded.lexicographic.window == 7
     assert isinstance(loaded.robustness, KT) and loaded.robustness.target == "clean"
@@ -147,7 +124,7 @@ def test_kd_gets_a_q_head_that_is_saved(tmp_path) -> None:  # noqa: ANN001
     assert "train/q_loss" in model.logger.name_to_value
     model.save(tmp_path / "kd")
     loaded = LRPPO.load(tmp_path / "kd", device="cpu")
-    assert params_equal(model.policy, loaded.policy)
+    assert_same_params(model, loaded)
 
 
 def test_validation() -> None:

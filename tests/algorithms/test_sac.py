@@ -16,6 +16,7 @@ from lrpg.disturbances import KLAttack, UniformNoise
 from lrpg.disturbances.base import Perturbation
 from lrpg.lexicographic import LexicographicConfig
 from lrpg.objectives import KD, KT
+from sb3_testing import assert_same_params, policy_state
 
 SMALL = dict(
     learning_starts=50,
@@ -24,17 +25,6 @@ SMALL = dict(
     seed=3,
     device="cpu",
 )
-
-
-def _state(model) -> dict[str, th.Tensor]:
-    return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
-
-
-def _assert_same_params(a, b) -> None:
-    sa, sb = _state(a), _state(b)
-    assert sa.keys() == sb.keys()
-    for key in sa:
-        assert th.equal(sa[key], sb[key]), key
 
 
 class ActorTrace(BaseCallback):
@@ -54,7 +44,7 @@ class ActorTrace(BaseCallback):
 def test_without_robustness_is_sac_bit_for_bit(env_id: str) -> None:
     upstream = SAC("MlpPolicy", env_id, **SMALL).learn(250)
     ours = LRSAC("MlpPolicy", env_id, robustness=None, **SMALL).learn(250)
-    _assert_same_params(upstream, ours)
+    assert_same_params(upstream, ours)
     assert th.equal(upstream.log_ent_coef, ours.log_ent_coef)
 
 
@@ -77,7 +67,9 @@ def test_robust_term_changes_the_actor_only_after_the_warmup() -> None:
         assert th.equal(upstream_trace.trace[t], ours_trace.trace[t]), t
     assert not th.equal(upstream_trace.trace[switch + 2], ours_trace.trace[switch + 2])
     # the critic is fitted the same way, but it now sees a different actor: everything diverges
-    assert not th.equal(_state(upstream)["actor.mu.weight"], _state(ours)["actor.mu.weight"])
+    assert not th.equal(
+        policy_state(upstream)["actor.mu.weight"], policy_state(ours)["actor.mu.weight"]
+    )
 
 
 def test_robust_term_with_warmup_one_is_sac_bit_for_bit() -> None:
@@ -89,7 +81,7 @@ def test_robust_term_with_warmup_one_is_sac_bit_for_bit() -> None:
         lexicographic={"warmup_fraction": 1.0},
         **SMALL,
     ).learn(200)
-    _assert_same_params(upstream, ours)
+    assert_same_params(upstream, ours)
     # the K1 window filled during the warm-up; lambda never moved
     assert len(ours.lexicographic_state.history) == 25
     assert ours.lexicographic_state.n_updates == 0
@@ -182,7 +174,7 @@ def test_save_load_predict_and_lexicographic_state(tmp_path) -> None:
     np.testing.assert_array_equal(
         model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
     )
-    _assert_same_params(model, loaded)
+    assert_same_params(model, loaded)
     assert loaded.lexicographic_state.state_dict() == model.lexicographic_state.state_dict()
     assert loaded.lexicographic == model.lexicographic
     assert isinstance(loaded.robustness, KT)
@@ -275,4 +267,4 @@ def test_same_seed_same_parameters_with_the_robust_term_on() -> None:
         ).learn(120)
         for _ in range(2)
     ]
-    _assert_same_params(*runs)
+    assert_same_params(*runs)

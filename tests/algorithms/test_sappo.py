@@ -9,7 +9,6 @@ import torch as th
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -18,6 +17,7 @@ from lrpg.disturbances import KLAttack, policy_kl
 from lrpg.envs import make_vec_env as lrpg_make_vec_env
 from lrpg.lexicographic import LexicographicConfig
 from lrpg.toy_envs import LavaCorridor
+from sb3_testing import RolloutSnapshots, assert_same_params, states_equal
 
 SMALL = dict(
     n_steps=64,
@@ -29,31 +29,6 @@ SMALL = dict(
 )
 
 
-def _state(model) -> dict[str, th.Tensor]:
-    return {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
-
-
-def _assert_same_params(a, b) -> None:
-    sa, sb = _state(a), _state(b)
-    assert sa.keys() == sb.keys()
-    for key in sa:
-        assert th.equal(sa[key], sb[key]), key
-
-
-class RolloutTrace(BaseCallback):
-    """Parameters at the start of every rollout, i.e. after each train() call."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.trace: list[th.Tensor] = []
-
-    def _on_rollout_start(self) -> None:
-        self.trace.append(th.cat([p.detach().flatten() for p in self.model.policy.parameters()]))
-
-    def _on_step(self) -> bool:
-        return True
-
-
 def _cartpole(n_envs: int = 2):
     return make_vec_env("CartPole-v1", n_envs=n_envs, seed=0)
 
@@ -63,19 +38,19 @@ def test_kappa_zero_is_ppo_bit_for_bit() -> None:
     ours = SAPPO(
         "MlpPolicy", _cartpole(), kappa=0.0, attack_eps=0.5, warmup_fraction=0.0, **SMALL
     ).learn(512)
-    _assert_same_params(upstream, ours)
+    assert_same_params(upstream, ours)
 
 
 def test_regulariser_changes_the_parameters_only_after_the_warmup() -> None:
     # 4 rollouts of 128 steps; the warm-up covers num_timesteps <= 256, i.e. the first two updates
-    upstream_trace, ours_trace = RolloutTrace(), RolloutTrace()
+    upstream_trace, ours_trace = RolloutSnapshots(), RolloutSnapshots()
     PPO("MlpPolicy", _cartpole(), **SMALL).learn(512, callback=upstream_trace)
     ours = SAPPO("MlpPolicy", _cartpole(), kappa=1.0, attack_eps=0.5, warmup_fraction=0.5, **SMALL)
     ours.learn(512, callback=ours_trace)
-    assert len(upstream_trace.trace) == len(ours_trace.trace) == 4
+    assert len(upstream_trace.states) == len(ours_trace.states) == 4
     for before in range(3):  # the initial parameters and those after the two warm-up updates
-        assert th.equal(upstream_trace.trace[before], ours_trace.trace[before]), before
-    assert not th.equal(upstream_trace.trace[3], ours_trace.trace[3])
+        assert states_equal(upstream_trace.states[before], ours_trace.states[before]), before
+    assert not states_equal(upstream_trace.states[3], ours_trace.states[3])
     assert ours.logger.name_to_value["train/sa_weight"] == 1.0
     assert ours.logger.name_to_value["train/sa_kl"] > 0.0
 
@@ -85,7 +60,7 @@ def test_warmup_one_is_ppo_bit_for_bit() -> None:
     ours = SAPPO(
         "MlpPolicy", _cartpole(), kappa=2.0, attack_eps=0.5, warmup_fraction=1.0, **SMALL
     ).learn(256)
-    _assert_same_params(upstream, ours)
+    assert_same_params(upstream, ours)
 
 
 def test_eps_ramp_is_linear_after_the_warmup() -> None:
@@ -156,7 +131,7 @@ def test_save_load_predict_and_settings(tmp_path) -> None:
     np.testing.assert_array_equal(
         model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
     )
-    _assert_same_params(model, loaded)
+    assert_same_params(model, loaded)
     for name in (
         "kappa",
         "attack_eps",
@@ -240,4 +215,4 @@ def test_same_seed_same_parameters_with_the_attack_on() -> None:
         SAPPO("MlpPolicy", _cartpole(), attack_eps=0.5, warmup_fraction=0.0, **SMALL).learn(256)
         for _ in range(2)
     ]
-    _assert_same_params(*runs)
+    assert_same_params(*runs)
