@@ -4,8 +4,9 @@ Measures environment steps per second of ``learn()`` for
 
 * MiniGrid-LavaGapS6-v0 (Table 6 / Table 3 hyperparameters, MiniGrid CNN): PPO, LRPPO(K_T^u)
   with eq. 7's gradient (``target="paper"``, the default) and with the authors' direction
-  (``target="clean"``, what the experiments train with), SAPPO(kappa=1) and A2C, LRA2C(K_T^u),
-  LRA2C(K_D);
+  (``target="clean"``, what the experiments train with), each also with the joint pass over
+  ``[x, y]`` switched off ("2 passes", ``joint_pass_max_batch = 0``), SAPPO(kappa=1) and A2C,
+  LRA2C(K_T^u), LRA2C(K_D);
 * LunarLanderContinuous (the SAC table's hyperparameters, VecNormalize): SAC, LRSAC(K_T^u);
 
 with the robust term active for every measured step (``warmup_fraction=0``) and one torch
@@ -72,6 +73,12 @@ def _env(env_id: str, hyperparams: dict[str, Any], seed: int) -> Any:
     )
 
 
+def _two_passes(model: Any) -> Any:
+    """``model`` with the joint pass over ``[x, y]`` switched off (the two-pass comparison)."""
+    model.joint_pass_max_batch = 0
+    return model
+
+
 def ppo_group(seed: int) -> list[Entry]:
     from stable_baselines3 import PPO
 
@@ -106,6 +113,32 @@ def ppo_group(seed: int) -> list[Entry]:
                 robustness=KT(design_kernel(LAVAGAP, "uniform"), target="clean"),
                 lexicographic=no_warmup,
                 **common,
+            ),
+            baseline="PPO",
+        ),
+        Entry(
+            "LRPPO(K_T^u), 2 passes",
+            lambda: _two_passes(
+                LRPPO(
+                    "MlpPolicy",
+                    _env(LAVAGAP, hp, seed),
+                    robustness=KT(design_kernel(LAVAGAP, "uniform")),
+                    lexicographic=no_warmup,
+                    **common,
+                )
+            ),
+            baseline="PPO",
+        ),
+        Entry(
+            "LRPPO(K_T^u, clean), 2 passes",
+            lambda: _two_passes(
+                LRPPO(
+                    "MlpPolicy",
+                    _env(LAVAGAP, hp, seed),
+                    robustness=KT(design_kernel(LAVAGAP, "uniform"), target="clean"),
+                    lexicographic=no_warmup,
+                    **common,
+                )
             ),
             baseline="PPO",
         ),
@@ -213,7 +246,7 @@ def measure(entries: list[Entry], warm: int, steps: int, rounds: int) -> None:
             wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
             entry.wall.append(steps / wall)
             entry.cpu.append(steps / cpu)
-            print(f"  round {r + 1}: {entry.name:<20} {steps / wall:8.1f} steps/s", file=sys.stderr)
+            print(f"  round {r + 1}: {entry.name:<30} {steps / wall:8.1f} steps/s", file=sys.stderr)
 
 
 def _ratios(entry: Entry, base: Entry, attr: str) -> list[float]:

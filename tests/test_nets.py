@@ -5,7 +5,7 @@ from gymnasium import spaces
 from stable_baselines3 import PPO
 
 from lrpg.envs import make_vec_env
-from lrpg.nets import MiniGridCNN, minigrid_policy_kwargs
+from lrpg.nets import MaxPool2x2, MiniGridCNN, minigrid_policy_kwargs
 
 
 def test_table2_encoder_gives_64_features_from_a_7x7_view() -> None:
@@ -44,3 +44,40 @@ def test_ppo_with_minigrid_cnn_has_linear_heads_and_runs() -> None:
     model.learn(32)
     action, _ = model.predict(env.reset(), deterministic=True)
     assert action.shape == (2,)
+
+
+@pytest.mark.parametrize("shape", [(64, 16, 6, 6), (5, 3, 8, 8), (2, 4, 5, 7), (1, 1, 2, 2)])
+def test_maxpool2x2_equals_maxpool2d_bit_for_bit(shape: tuple[int, ...]) -> None:
+    """Values and gradients, with ties (repeated values, zeros after ReLU) and odd sizes."""
+    gen = torch.Generator().manual_seed(sum(shape))
+    x = torch.relu(torch.randn(shape, generator=gen)).round(decimals=1)  # many ties
+    reference_input = x.clone().requires_grad_(True)
+    ours_input = x.clone().requires_grad_(True)
+    reference = torch.nn.MaxPool2d(2)(reference_input)
+    ours = MaxPool2x2()(ours_input)
+    assert ours.is_contiguous() and torch.equal(ours, reference)
+    grad = torch.randn(reference.shape, generator=gen)
+    reference.backward(grad)
+    ours.backward(grad)
+    assert torch.equal(ours_input.grad, reference_input.grad)
+
+
+def test_minigrid_cnn_equals_the_maxpool2d_network_bit_for_bit() -> None:
+    space = spaces.Box(0.0, 10.0, shape=(3, 7, 7), dtype=np.float32)
+    torch.manual_seed(0)
+    ours = MiniGridCNN(space)
+    reference = MiniGridCNN(space)
+    reference.load_state_dict(ours.state_dict())
+    reference.cnn[2] = torch.nn.MaxPool2d(kernel_size=2)
+    obs = torch.randint(0, 11, (64, 3, 7, 7), generator=torch.Generator().manual_seed(1)).float()
+    out_ours, out_ref = ours(obs), reference(obs)
+    assert torch.equal(out_ours, out_ref)
+    out_ours.square().sum().backward()
+    out_ref.square().sum().backward()
+    for (name, p), q in zip(ours.named_parameters(), reference.parameters(), strict=True):
+        assert torch.equal(p.grad, q.grad), name
+
+
+def test_maxpool2x2_refuses_other_ranks() -> None:
+    with pytest.raises(ValueError, match="4-d"):
+        MaxPool2x2()(torch.zeros(3, 4, 4))

@@ -25,11 +25,16 @@ from stable_baselines3.common.utils import safe_mean
 from torch import nn
 from torch.nn import functional as F
 
+from lrpg.algorithms._joint import (
+    JointEvaluation,
+    evaluate_actions_jointly,
+    supports_joint_evaluation,
+)
 from lrpg.lexicographic import LexicographicConfig, LexicographicState
-from lrpg.objectives import KD, KT, distribution_output
+from lrpg.objectives import KD, KT, disturb, distribution_output
 
 #: Data attributes that are rebuilt by ``_setup_model`` and never written to the ``.zip``.
-LRPG_EXCLUDED_SAVE_PARAMS = ["_lrpg_generator", "_lrpg_logs"]
+LRPG_EXCLUDED_SAVE_PARAMS = ["_lrpg_generator", "_lrpg_logs", "_lrpg_joint", "_lrpg_joint_supported"]
 
 
 class ExtraLoss(NamedTuple):
@@ -56,6 +61,14 @@ class LexicographicMixin:
     robustness: KT | KD | None
     lexicographic: LexicographicConfig
     lexicographic_state: LexicographicState
+
+    #: Minibatches of at most this many rows evaluate the policy on ``x`` and ``y = kernel(x)``
+    #: in one pass over ``[x, y]`` once the robust term is on (:mod:`lrpg.algorithms._joint`);
+    #: larger ones take two passes. Measured on the CPU with the paper's MiniGrid CNN
+    #: (``docs/performance.md``): the joint pass is cheaper up to about 128 rows (PPO's minibatch
+    #: of 64) and dearer from about 256 (A2C's 1024-row update). Set it to 0 on a class or an
+    #: instance to always take two passes; the results agree to rounding.
+    joint_pass_max_batch: int = 128
 
     # attributes provided by the SB3 algorithm this class is mixed into
     policy: Any
@@ -95,6 +108,8 @@ class LexicographicMixin:
             KD.check_action_space(self.action_space)
             if not hasattr(self.policy, "q_net"):
                 add_q_head(self.policy, int(self.action_space.n), self.lr_schedule(1))
+        self._lrpg_joint: JointEvaluation | None = None
+        self._lrpg_joint_supported = supports_joint_evaluation(self.policy)
 
     def _excluded_save_params(self) -> list[str]:
         return super()._excluded_save_params() + LRPG_EXCLUDED_SAVE_PARAMS  # type: ignore[misc]
@@ -127,6 +142,36 @@ class LexicographicMixin:
             self.lexicographic_state.step(k1, active=self.robust_active)
             self._log("k1", k1)
 
+    def _evaluate_actions(
+        self, rollout_data: RolloutBufferSamples, actions: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
+        """Upstream's ``policy.evaluate_actions`` on the minibatch, or one pass over ``[x, y]``.
+
+        Once the robust term is on, ``y = kernel(x)`` is drawn here and, for minibatches of at
+        most :attr:`joint_pass_max_batch` rows and policies that keep upstream's forward pass,
+        the policy is evaluated on ``x`` and ``y`` together; :meth:`_extra_loss` then takes
+        ``pi(x)`` and ``pi(y)`` from that pass. Otherwise (no robustness, the warm-up, larger
+        batches, custom policies) this is exactly upstream's call.
+        """
+        self._lrpg_joint = None
+        obs = rollout_data.observations
+        if self._joint_pass_applies(obs):
+            assert self.robustness is not None
+            disturbed = disturb(self.robustness.kernel, obs, self.policy, self._lrpg_generator)
+            joint = evaluate_actions_jointly(self.policy, obs, disturbed, actions)
+            self._lrpg_joint = joint
+            return joint.values, joint.log_prob, joint.entropy
+        return self.policy.evaluate_actions(obs, actions)
+
+    def _joint_pass_applies(self, obs: Any) -> bool:
+        return (
+            self.robustness is not None
+            and self._lrpg_joint_supported
+            and isinstance(obs, th.Tensor)
+            and obs.shape[0] <= self.joint_pass_max_batch
+            and self.robust_active
+        )
+
     def _extra_loss(
         self, rollout_data: RolloutBufferSamples, actions: th.Tensor, policy_loss: th.Tensor
     ) -> ExtraLoss | None:
@@ -145,7 +190,10 @@ class LexicographicMixin:
         if self.robustness is None:
             return None
         active = self.robust_active
-        clean_output = self._clean_output(rollout_data.observations) if active else None
+        joint, self._lrpg_joint = self._lrpg_joint, None  # set by _evaluate_actions, used once
+        clean_output = (
+            self._clean_output(rollout_data.observations) if active and joint is None else None
+        )
         state = self.lexicographic_state
         k1_weight, robust_weight = state.weights()
         if self.lexicographic.k1_estimate == "surrogate":
@@ -156,7 +204,10 @@ class LexicographicMixin:
         terms: list[th.Tensor] = []
         q_values = None
         if isinstance(self.robustness, KD):
-            q_values = q_head_values(self.policy, rollout_data.observations)
+            if joint is not None:  # Q(x, .) from the joint pass's critic latent
+                q_values = self.policy.q_net(joint.latent_vf)
+            else:
+                q_values = q_head_values(self.policy, rollout_data.observations)
             q_taken = q_values.gather(1, actions.long().reshape(-1, 1)).flatten()
             q_loss = F.mse_loss(rollout_data.returns, q_taken)
             terms.append(self.vf_coef * q_loss)
@@ -166,7 +217,13 @@ class LexicographicMixin:
             self._log("robust_weight", 0.0)
             return ExtraLoss(term=terms[0]) if terms else None
 
-        if isinstance(self.robustness, KD):
+        if joint is not None:
+            if isinstance(self.robustness, KD):
+                assert q_values is not None
+                robust = self.robustness.loss_from_outputs(joint.out_x, joint.out_y, q_values)
+            else:
+                robust = self.robustness.loss_from_outputs(joint.out_x, joint.out_y)
+        elif isinstance(self.robustness, KD):
             assert q_values is not None
             robust = self.robustness.loss(
                 self.policy,

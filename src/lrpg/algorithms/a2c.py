@@ -171,9 +171,8 @@ class LRA2C(LexicographicMixin, A2C):
                 # Convert discrete action from float to long
                 actions = actions.long().flatten()
 
-            values, log_prob, entropy = self.policy.evaluate_actions(
-                rollout_data.observations, actions
-            )
+            # --- LRPG --- upstream's evaluate_actions, or one pass over [x, kernel(x)]
+            values, log_prob, entropy = self._evaluate_actions(rollout_data, actions)
             values = values.flatten()
 
             # Normalize advantage (not present in the original implementation)

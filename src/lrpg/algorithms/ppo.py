@@ -188,9 +188,8 @@ class LRPPO(LexicographicMixin, PPO):
                     # Convert discrete action from float to long
                     actions = rollout_data.actions.long().flatten()
 
-                values, log_prob, entropy = self.policy.evaluate_actions(
-                    rollout_data.observations, actions
-                )
+                # --- LRPG --- upstream's evaluate_actions, or one pass over [x, kernel(x)]
+                values, log_prob, entropy = self._evaluate_actions(rollout_data, actions)
                 values = values.flatten()
                 # Normalize advantage
                 advantages = rollout_data.advantages

@@ -90,6 +90,18 @@ def float_copy(obs: torch.Tensor) -> torch.Tensor:
     return obs.to(torch.float32)
 
 
+def as_float(obs: torch.Tensor) -> torch.Tensor:
+    """``obs`` detached, in a floating dtype; not copied when it is floating already.
+
+    For kernels that build their output with out-of-place operations and never write into
+    their input (the additive noise kernels); the others use :func:`float_copy`.
+    """
+    if not isinstance(obs, torch.Tensor):
+        raise ValueError(f"obs must be a torch.Tensor, got {type(obs).__name__}")
+    obs = obs.detach()
+    return obs if obs.is_floating_point() else obs.to(torch.float32)
+
+
 def sample_like(kind: str, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
     """Draw ``torch.rand`` (``kind="uniform"``, U[0, 1)) or ``torch.randn`` (``"normal"``) noise
     shaped, typed and placed like ``like``.

@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from lrpg.disturbances.base import Perturbation, check_positive, float_copy, sample_like
+from lrpg.disturbances.base import Perturbation, as_float, check_positive, float_copy, sample_like
 
 #: What ``clip`` accepts: a Box (its bounds are used) or a ``(low, high)`` pair of scalars/arrays.
 ClipSpec = gym.spaces.Box | tuple[Any, Any] | None
@@ -50,7 +50,7 @@ class _AdditiveNoise(Perturbation):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """Return ``obs + xi`` (clipped to the bounds when ``clip`` was given)."""
-        x = float_copy(obs)
+        x = as_float(obs)  # read only: the sum below is a new tensor
         y = x + self._noise(x, generator)
         if self._clip is not None:
             low = torch.as_tensor(self._clip[0], dtype=y.dtype, device=y.device)
@@ -88,7 +88,8 @@ class UniformNoise(_AdditiveNoise):
         super().__init__(clip)
 
     def _noise(self, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-        return (2.0 * sample_like("uniform", x, generator) - 1.0) * self.bound
+        # (2 u - 1) * bound, in place on the fresh sample (the same arithmetic, fewer tensors)
+        return sample_like("uniform", x, generator).mul_(2.0).sub_(1.0).mul_(self.bound)
 
     def output_space(self, space: gym.Space) -> gym.Space:
         """The clean bounds widened by ``bound`` (or the clip bounds), as ``float32``."""
@@ -111,7 +112,7 @@ class GaussianNoise(_AdditiveNoise):
         super().__init__(clip)
 
     def _noise(self, x: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-        return sample_like("normal", x, generator) * self.std
+        return sample_like("normal", x, generator).mul_(self.std)
 
     def output_space(self, space: gym.Space) -> gym.Space:
         """Unbounded ``float32`` (or the clip bounds)."""
