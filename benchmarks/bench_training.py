@@ -10,10 +10,11 @@ Measures environment steps per second of ``learn()`` for
 * LunarLanderContinuous (the SAC table's hyperparameters, VecNormalize): SAC, LRSAC(K_T^u);
 
 with the robust term active for every measured step (``warmup_fraction=0``) and one torch
-thread. The machine may be shared, so the measurement is interleaved: every round times each
-model of a group once, in an order rotated from round to round, and each ratio is taken within a
-round (both sides saw the same load) before the median over rounds is reported. Process CPU time
-is reported beside wall-clock time; it is less sensitive to other processes.
+thread. The machine may be shared and its speed drifts, so the timings are paired: every round
+times the group's baseline, then one other model, then the baseline again (``B e1 B e2 B ...``,
+in an order rotated from round to round); a model's ratio in a round is its speed over the mean
+of the two baseline runs around it, and the table gives the median over rounds. Process CPU
+time is reported beside wall-clock time; it is less sensitive to other processes.
 
 Usage::
 
@@ -49,8 +50,10 @@ class Entry:
     build: Callable[[], Any]
     baseline: str | None = None
     model: Any = None
-    wall: list[float] = field(default_factory=list)  # steps/s per round
+    wall: list[float] = field(default_factory=list)  # steps/s of every timed run
     cpu: list[float] = field(default_factory=list)
+    paired_wall: list[float] = field(default_factory=list)  # ratio to the baseline, per round
+    paired_cpu: list[float] = field(default_factory=list)
 
 
 def _hyperparams(algo: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -233,24 +236,41 @@ STEPS = {
 }
 
 
+def _time(entry: Entry, steps: int, round_no: int) -> tuple[float, float]:
+    """One timed ``learn(steps)`` of ``entry``: (steps/s wall, steps/s CPU), also recorded."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    entry.model.learn(steps, reset_num_timesteps=False)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    entry.wall.append(steps / wall)
+    entry.cpu.append(steps / cpu)
+    print(f"  round {round_no}: {entry.name:<30} {steps / wall:8.1f} steps/s", file=sys.stderr)
+    return steps / wall, steps / cpu
+
+
 def measure(entries: list[Entry], warm: int, steps: int, rounds: int) -> None:
-    """Build every model, run ``warm`` steps each, then ``rounds`` interleaved timings of ``steps``."""
+    """Build every model, run ``warm`` steps each, then ``rounds`` rounds of paired timings.
+
+    Every round times the baseline, then one other model, then the baseline again, and so on
+    (``B e1 B e2 B ...``, the others in an order rotated from round to round): each model's
+    ratio in that round is its speed over the mean of the two baseline runs around it, so the
+    machine's drift (on this shared VM, up to 20% between runs seconds apart) largely cancels.
+    """
     for entry in entries:
         entry.model = entry.build()
         entry.model.learn(warm)  # SAC: past learning_starts; all: allocation, first rollout
+    by_name = {e.name: e for e in entries}
+    others = [e for e in entries if e.baseline is not None]
     for r in range(rounds):
-        order = entries[r % len(entries) :] + entries[: r % len(entries)]
+        order = others[r % len(others) :] + others[: r % len(others)]
+        base = by_name[str(order[0].baseline)]
+        before = _time(base, steps, r + 1)
         for entry in order:
-            wall0, cpu0 = time.perf_counter(), time.process_time()
-            entry.model.learn(steps, reset_num_timesteps=False)
-            wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-            entry.wall.append(steps / wall)
-            entry.cpu.append(steps / cpu)
-            print(f"  round {r + 1}: {entry.name:<30} {steps / wall:8.1f} steps/s", file=sys.stderr)
-
-
-def _ratios(entry: Entry, base: Entry, attr: str) -> list[float]:
-    return [a / b for a, b in zip(getattr(entry, attr), getattr(base, attr), strict=True)]
+            assert by_name[str(entry.baseline)] is base, "one baseline per group"
+            speed = _time(entry, steps, r + 1)
+            after = _time(base, steps, r + 1)
+            entry.paired_wall.append(speed[0] / ((before[0] + after[0]) / 2))
+            entry.paired_cpu.append(speed[1] / ((before[1] + after[1]) / 2))
+            before = after
 
 
 def report(results: dict[str, list[Entry]]) -> tuple[str, list[dict[str, Any]]]:
@@ -262,24 +282,23 @@ def report(results: dict[str, list[Entry]]) -> tuple[str, list[dict[str, Any]]]:
     records: list[dict[str, Any]] = []
     for group, entries in results.items():
         env_id = GROUPS[group][0]
-        by_name = {e.name: e for e in entries}
         for entry in entries:
             record: dict[str, Any] = {
                 "env": env_id,
                 "algorithm": entry.name,
                 "steps_per_s_wall": statistics.median(entry.wall),
                 "steps_per_s_cpu": statistics.median(entry.cpu),
-                "rounds_wall": entry.wall,
+                "runs_wall": entry.wall,
             }
             cells = ["—", "—", "—"]
             if entry.baseline is not None:
-                base = by_name[entry.baseline]
-                wall_ratios, cpu_ratios = _ratios(entry, base, "wall"), _ratios(entry, base, "cpu")
+                wall_ratios, cpu_ratios = entry.paired_wall, entry.paired_cpu
                 record.update(
                     baseline=entry.baseline,
                     ratio_wall=statistics.median(wall_ratios),
                     ratio_cpu=statistics.median(cpu_ratios),
                     ratios_wall=wall_ratios,
+                    ratios_cpu=cpu_ratios,
                 )
                 cells = [
                     f"{record['ratio_wall']:.2f}",
@@ -299,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--groups", default="ppo,a2c,sac", help="comma-separated subset of ppo,a2c,sac"
     )
-    parser.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds per group")
+    parser.add_argument("--rounds", type=int, default=5, help="paired timing rounds per group")
     parser.add_argument("--quick", action="store_true", help="fewer steps: a smoke run")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="also write the numbers to this file")
@@ -331,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
         f"python {platform.python_version()}, torch {th.__version__} (1 thread); "
         f"load average (1 min) {load_before[0]:.2f} before, {load_after[0]:.2f} after; "
-        f"{args.rounds} interleaved rounds; {time.perf_counter() - started:.0f} s in all"
+        f"{args.rounds} paired rounds; {time.perf_counter() - started:.0f} s in all"
     )
     print(header)
     print()
