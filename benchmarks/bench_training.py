@@ -319,6 +319,11 @@ def main(argv: list[str] | None = None) -> int:
         "--groups", default="ppo,a2c,sac", help="comma-separated subset of ppo,a2c,sac"
     )
     parser.add_argument("--rounds", type=int, default=5, help="paired timing rounds per group")
+    parser.add_argument(
+        "--models",
+        help="'|'-separated subset of the models to time (their baselines are always timed), "
+        'e.g. "LRPPO(K_T^u)|LRPPO(K_T^u, clean)" (the names contain commas)',
+    )
     parser.add_argument("--quick", action="store_true", help="fewer steps: a smoke run")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="also write the numbers to this file")
@@ -329,6 +334,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--groups: unknown {sorted(unknown)}; expected a subset of {sorted(GROUPS)}")
     if args.rounds < 1:
         parser.error(f"--rounds must be >= 1, got {args.rounds}")
+
+    wanted = {m.strip() for m in args.models.split("|")} if args.models else set()
+    known = {e.name for g in groups for e in GROUPS[g][1](args.seed)}
+    if wanted - known:
+        parser.error(
+            f"--models: unknown {sorted(wanted - known)}; expected some of {sorted(known)}"
+        )
 
     th.set_num_threads(1)
     load_before = os.getloadavg()
@@ -341,6 +353,10 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         entries = GROUPS[group][1](args.seed)
+        if wanted:
+            entries = [e for e in entries if e.baseline is None or e.name in wanted]
+            if all(e.baseline is None for e in entries):
+                continue
         measure(entries, warm, steps, args.rounds)
         results[group] = entries
     load_after = os.getloadavg()

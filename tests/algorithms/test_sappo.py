@@ -203,7 +203,9 @@ def test_eps_ramp_properties(warmup, ramp, total, eps, fractions) -> None:
         assert 0.0 <= value <= eps
         if ramp > 0 and t <= warmup * total:
             assert value == 0.0
-        if t >= (warmup + ramp) * total:
+        # from (warmup + ramp) * T on, written as the ramp's own progress >= 1 (with a ramp of
+        # 1e-93, ``warmup + ramp`` rounds to ``warmup`` while the progress is still 0)
+        if ramp == 0.0 or t - warmup * total >= ramp * total:
             assert value == pytest.approx(eps)
         values.append(value)
     assert values == sorted(values)
