@@ -42,7 +42,9 @@ class _MaxPool2x2Function(torch.autograd.Function):
         grad_in = grad_out.new_zeros((n, c, h * w))
         # the windows do not overlap (stride = kernel size): every input cell receives at most
         # one gradient, the one of the window whose maximum it is, as in max_pool2d_backward
-        grad_in.scatter_(2, indices.contiguous().view(n, c, -1), grad_out.contiguous().view(n, c, -1))
+        grad_in.scatter_(
+            2, indices.contiguous().view(n, c, -1), grad_out.contiguous().view(n, c, -1)
+        )
         return grad_in.view(n, c, h, w)
 
 
@@ -61,7 +63,9 @@ class MaxPool2x2(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.dim() != 4:
-            raise ValueError(f"MaxPool2x2 expects a 4-d (N, C, H, W) input, got shape {tuple(x.shape)}")
+            raise ValueError(
+                f"MaxPool2x2 expects a 4-d (N, C, H, W) input, got shape {tuple(x.shape)}"
+            )
         return _MaxPool2x2Function.apply(x)
 
     def extra_repr(self) -> str:

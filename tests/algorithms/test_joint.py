@@ -82,7 +82,9 @@ def test_joint_pass_equals_the_two_separate_passes(kind: str) -> None:
     values, log_prob, entropy = policy.evaluate_actions(x, actions)
     out_x, out_y = policy_output(policy, x), policy_output(policy, y)
     separate = [values, log_prob, entropy, out_x, out_y]
-    weights = [th.randn(t.shape, generator=th.Generator().manual_seed(i)) for i, t in enumerate(separate)]
+    weights = [
+        th.randn(t.shape, generator=th.Generator().manual_seed(i)) for i, t in enumerate(separate)
+    ]
     loss_separate = sum((w * t).sum() for w, t in zip(weights, separate, strict=True))
     grads_separate = grads(policy, loss_separate)
 

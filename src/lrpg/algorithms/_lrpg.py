@@ -31,10 +31,15 @@ from lrpg.algorithms._joint import (
     supports_joint_evaluation,
 )
 from lrpg.lexicographic import LexicographicConfig, LexicographicState
-from lrpg.objectives import KD, KT, disturb, distribution_output
+from lrpg.objectives import KD, KT, distribution_output, disturb
 
 #: Data attributes that are rebuilt by ``_setup_model`` and never written to the ``.zip``.
-LRPG_EXCLUDED_SAVE_PARAMS = ["_lrpg_generator", "_lrpg_logs", "_lrpg_joint", "_lrpg_joint_supported"]
+LRPG_EXCLUDED_SAVE_PARAMS = [
+    "_lrpg_generator",
+    "_lrpg_logs",
+    "_lrpg_joint",
+    "_lrpg_joint_supported",
+]
 
 
 class ExtraLoss(NamedTuple):
