@@ -51,11 +51,13 @@ def test_maxpool2x2_equals_maxpool2d_bit_for_bit(shape: tuple[int, ...]) -> None
     """Values and gradients, with ties (repeated values, zeros after ReLU) and odd sizes."""
     gen = torch.Generator().manual_seed(sum(shape))
     x = torch.relu(torch.randn(shape, generator=gen)).round(decimals=1)  # many ties
+    x.view(-1)[:: max(1, x.numel() // 3)] = float("nan")  # NaNs propagate as in max_pool2d
     reference_input = x.clone().requires_grad_(True)
     ours_input = x.clone().requires_grad_(True)
     reference = torch.nn.MaxPool2d(2)(reference_input)
     ours = MaxPool2x2()(ours_input)
-    assert ours.is_contiguous() and torch.equal(ours, reference)
+    assert ours.is_contiguous() and torch.equal(ours.isnan(), reference.isnan())
+    assert torch.equal(ours.nan_to_num(-1.0), reference.nan_to_num(-1.0))
     grad = torch.randn(reference.shape, generator=gen)
     reference.backward(grad)
     ours.backward(grad)

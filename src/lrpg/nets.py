@@ -58,7 +58,8 @@ class MaxPool2x2(nn.Module):
     kernel then runs over the channels in one go) and returns a contiguous result; its backward
     scatters the gradient to the recorded argmax positions. A maximum is an exact selection and
     ties go to the same (first) position, so values and gradients equal ``nn.MaxPool2d(2)``'s
-    exactly; ``tests/test_nets.py`` checks it, ties included. Not twice differentiable.
+    exactly; ``tests/test_nets.py`` checks it, ties and NaNs included. Not twice differentiable.
+    On other devices than the CPU it is ``F.max_pool2d(x, 2)``.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -66,6 +67,8 @@ class MaxPool2x2(nn.Module):
             raise ValueError(
                 f"MaxPool2x2 expects a 4-d (N, C, H, W) input, got shape {tuple(x.shape)}"
             )
+        if not x.is_cpu:
+            return F.max_pool2d(x, 2)
         return _MaxPool2x2Function.apply(x)
 
     def extra_repr(self) -> str:

@@ -47,7 +47,11 @@ class LRPPO(LexicographicMixin, PPO):
     keep PPO's loss unchanged, or ``ExtraLoss(term, k1_weight)`` to use
     ``k1_weight * (policy_loss + ent_coef * entropy_loss) + vf_coef * value_loss + term``.
     SA-PPO subclasses LRPPO and returns ``ExtraLoss(kappa * KL, 1.0)``; ``self.robust_active``
-    tells whether the warm-up is over.
+    tells whether the warm-up is over. The minibatch's forward pass goes through
+    ``_evaluate_actions(rollout_data, actions)``: upstream's ``evaluate_actions``, except that after
+    the warm-up, with ``robustness`` set and minibatches of at most ``joint_pass_max_batch`` rows
+    (128), it evaluates ``x`` and ``y = kernel(x)`` in one pass and leaves ``pi(x)``, ``pi(y)``
+    in ``self._lrpg_joint`` for ``_extra_loss`` (``docs/algorithms.md``).
 
     Logged (``self.logger``): ``train/lambda``, ``train/k1``, ``train/k1_hat``,
     ``train/robust_loss`` (after the warm-up), ``train/robust_weight`` (0 during the warm-up),
