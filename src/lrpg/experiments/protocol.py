@@ -15,6 +15,11 @@ Common random numbers: episode ``i`` of every agent and every condition starts f
 environment seed (``protocol.episode_seed + i``) and the noise draws come from a generator
 seeded with ``protocol.noise_seed``, so differences between agents come from the policies and
 the perturbations, not the luck of the draw.
+
+All conditions run side by side (:func:`lrpg.evaluation.evaluate_protocol`, ``protocol.n_envs``
+environments per condition): clean, T1 and T2 give exactly the returns of
+:func:`lrpg.evaluation.evaluate` with ``n_envs`` environments, and the attacks of different
+radii share one batched call per step (one random stream, the same distribution).
 """
 
 from __future__ import annotations
@@ -134,15 +139,26 @@ def build_perturbation(name: str, noise: Mapping[str, float], protocol: Mapping[
     )
 
 
-def make_eval_env(config: Mapping[str, Any], run_path: str | os.PathLike[str]) -> Any:
-    """The evaluation environment of a run: same wrappers, frozen VecNormalize statistics."""
+def envs_per_condition(protocol: Mapping[str, Any]) -> int:
+    """How many environments each condition runs on: ``n_envs``, at most ``n_episodes``."""
+    return int(min(protocol["n_envs"], protocol["n_episodes"]))
+
+
+def make_eval_env(
+    config: Mapping[str, Any], run_path: str | os.PathLike[str], n_envs: int | None = None
+) -> Any:
+    """The evaluation environment of a run: same wrappers, frozen VecNormalize statistics.
+
+    :param n_envs: number of environments (default: :func:`envs_per_condition`).
+    """
     from stable_baselines3.common.vec_env import VecNormalize
 
     from lrpg.envs import make_vec_env
     from lrpg.experiments.rundir import VECNORMALIZE_FILE
 
     protocol = config["protocol"]
-    n_envs = min(protocol["n_envs"], protocol["n_episodes"])
+    if n_envs is None:
+        n_envs = envs_per_condition(protocol)
     venv = make_vec_env(config["env_id"], n_envs=n_envs, seed=protocol["episode_seed"])
     stats = Path(run_path) / VECNORMALIZE_FILE
     if config["hyperparams"].get("normalize"):
@@ -155,38 +171,36 @@ def make_eval_env(config: Mapping[str, Any], run_path: str | os.PathLike[str]) -
 def evaluate_agent(
     model: Any, config: Mapping[str, Any], run_path: str | os.PathLike[str], progress: bool = False
 ) -> dict[str, Any]:
-    """Score one trained agent under every condition of ``config['protocol']``.
+    """Score one trained agent under every condition of ``config['protocol']``, side by side.
 
     :returns: ``{"conditions": {name: {"returns": [...], "lengths": [...]}}, "run": {...},
         "protocol": {...}, "noise": {...}}``: per-episode values, JSON-serialisable.
     """
-    from tqdm.auto import tqdm
-
-    from lrpg.evaluation import evaluate
+    from lrpg.evaluation import evaluate_protocol
 
     protocol = config["protocol"]
     validate_conditions(protocol["conditions"])
-    results: dict[str, Any] = {}
-    bar = tqdm(protocol["conditions"], desc="evaluate", disable=not progress, leave=False)
-    for name in bar:
-        bar.set_postfix_str(name)
-        venv = make_eval_env(config, run_path)
-        try:
-            outcome = evaluate(
-                model,
-                venv,
-                perturbation=build_perturbation(name, config["noise"], protocol),
-                n_episodes=protocol["n_episodes"],
-                seed=protocol["episode_seed"],
-                deterministic=protocol["deterministic"],
-                perturbation_seed=protocol["noise_seed"],
-            )
-        finally:
-            venv.close()
-        results[name] = {
+    perturbations = {
+        name: build_perturbation(name, config["noise"], protocol) for name in protocol["conditions"]
+    }
+    outcomes = evaluate_protocol(
+        model,
+        lambda n_envs: make_eval_env(config, run_path, n_envs=n_envs),
+        perturbations,
+        n_episodes=protocol["n_episodes"],
+        seed=protocol["episode_seed"],
+        deterministic=protocol["deterministic"],
+        envs_per_condition=envs_per_condition(protocol),
+        perturbation_seed=protocol["noise_seed"],
+        progress_bar=progress,
+    )
+    results = {
+        name: {
             "returns": [float(r) for r in outcome.returns],
             "lengths": [int(n) for n in outcome.lengths],
         }
+        for name, outcome in outcomes.items()
+    }
     return {
         "run": {key: config[key] for key in ("method", "algo", "env_id", "seed", "preset")},
         "protocol": dict(protocol),
