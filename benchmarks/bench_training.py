@@ -34,7 +34,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import torch as th
 
@@ -76,12 +76,6 @@ def _env(env_id: str, hyperparams: dict[str, Any], seed: int) -> Any:
     )
 
 
-def _two_passes(model: Any) -> Any:
-    """``model`` with the joint pass over ``[x, y]`` switched off (the two-pass comparison)."""
-    model.joint_pass_max_batch = 0
-    return model
-
-
 def ppo_group(seed: int) -> list[Entry]:
     from stable_baselines3 import PPO
 
@@ -95,56 +89,25 @@ def ppo_group(seed: int) -> list[Entry]:
     common = dict(seed=seed, device="cpu", **kwargs)
     no_warmup = {"warmup_fraction": 0.0}
     bound = PAPER_UNIFORM_BOUNDS["LavaGap"]
+
+    def lrppo(target: Literal["paper", "clean"], joint: bool = True) -> Any:
+        model = LRPPO(
+            "MlpPolicy",
+            _env(LAVAGAP, hp, seed),
+            robustness=KT(design_kernel(LAVAGAP, "uniform"), target=target),
+            lexicographic=no_warmup,
+            **common,
+        )
+        if not joint:  # the two-pass comparison
+            model.joint_pass_max_batch = 0
+        return model
+
     return [
         Entry("PPO", lambda: PPO("MlpPolicy", _env(LAVAGAP, hp, seed), **common)),
-        Entry(
-            "LRPPO(K_T^u)",
-            lambda: LRPPO(
-                "MlpPolicy",
-                _env(LAVAGAP, hp, seed),
-                robustness=KT(design_kernel(LAVAGAP, "uniform")),
-                lexicographic=no_warmup,
-                **common,
-            ),
-            baseline="PPO",
-        ),
-        Entry(
-            "LRPPO(K_T^u, clean)",
-            lambda: LRPPO(
-                "MlpPolicy",
-                _env(LAVAGAP, hp, seed),
-                robustness=KT(design_kernel(LAVAGAP, "uniform"), target="clean"),
-                lexicographic=no_warmup,
-                **common,
-            ),
-            baseline="PPO",
-        ),
-        Entry(
-            "LRPPO(K_T^u), 2 passes",
-            lambda: _two_passes(
-                LRPPO(
-                    "MlpPolicy",
-                    _env(LAVAGAP, hp, seed),
-                    robustness=KT(design_kernel(LAVAGAP, "uniform")),
-                    lexicographic=no_warmup,
-                    **common,
-                )
-            ),
-            baseline="PPO",
-        ),
-        Entry(
-            "LRPPO(K_T^u, clean), 2 passes",
-            lambda: _two_passes(
-                LRPPO(
-                    "MlpPolicy",
-                    _env(LAVAGAP, hp, seed),
-                    robustness=KT(design_kernel(LAVAGAP, "uniform"), target="clean"),
-                    lexicographic=no_warmup,
-                    **common,
-                )
-            ),
-            baseline="PPO",
-        ),
+        Entry("LRPPO(K_T^u)", lambda: lrppo("paper"), baseline="PPO"),
+        Entry("LRPPO(K_T^u, clean)", lambda: lrppo("clean"), baseline="PPO"),
+        Entry("LRPPO(K_T^u), 2 passes", lambda: lrppo("paper", joint=False), baseline="PPO"),
+        Entry("LRPPO(K_T^u, clean), 2 passes", lambda: lrppo("clean", joint=False), baseline="PPO"),
         Entry(
             "SAPPO(kappa=1)",
             lambda: SAPPO(
