@@ -95,3 +95,31 @@ def test_a_run_written_by_a_live_process_is_refused(tmp_path: Path):
     run.lock_path.write_text(json.dumps({"host": socket.gethostname(), "pid": int(dead.stdout)}))
     with run.locked():
         assert json.loads(run.lock_path.read_text())["pid"] == os.getpid()
+
+
+def test_locks_have_a_heartbeat_and_stale_remote_locks_are_taken_over(tmp_path: Path, monkeypatch):
+    import json
+    import os
+    import time
+
+    from lrpg.experiments import rundir
+
+    monkeypatch.setattr(rundir, "LOCK_HEARTBEAT_S", 0.05)
+    run = RunDir(tmp_path / "run")
+    with run.locked():
+        old = time.time() - 1000.0
+        os.utime(run.lock_path, (old, old))
+        time.sleep(0.5)
+        assert time.time() - run.lock_path.stat().st_mtime < 1.0  # refreshed by the heartbeat
+    assert not run.lock_path.exists()
+
+    # a lock from another host: alive while its heartbeat is recent, taken over once stale
+    run.lock_path.write_text(json.dumps({"host": "some-other-host", "pid": 1}))
+    with pytest.raises(ValueError, match=r"refreshed \d+ s ago"):
+        with run.locked():
+            pass
+    stale = time.time() - rundir.LOCK_STALE_AFTER_S - 60.0
+    os.utime(run.lock_path, (stale, stale))
+    with run.locked():
+        assert json.loads(run.lock_path.read_text())["pid"] == os.getpid()
+    assert not run.lock_path.exists()

@@ -27,6 +27,7 @@ import os
 import shutil
 import socket
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
@@ -38,6 +39,13 @@ CONFIG_FILE = "config.yaml"
 MODEL_FILE = "model.zip"
 VECNORMALIZE_FILE = "vecnormalize.pkl"
 MONITOR_DIR = "monitor"
+
+#: A lock's holder refreshes the lock file's modification time this often (seconds).
+LOCK_HEARTBEAT_S = 30.0
+#: A lock from another host whose file has not been refreshed for this long is stale: its
+#: holder died (a crashed Ray worker) or lost the shared file system. Generous, because the
+#: hosts' clocks and the file server's may disagree by a few minutes.
+LOCK_STALE_AFTER_S = 600.0
 PROGRESS_FILE = "progress.csv"
 TENSORBOARD_DIR = "tb"
 TRAINED_MARKER = "TRAINED"
@@ -178,7 +186,12 @@ class RunDir:
     @contextlib.contextmanager
     def locked(self) -> Iterator[None]:
         """Hold the run's lock file while writing to it, so two processes (a sweep started twice)
-        never write one run at once. A lock left by a dead process on this host is taken over.
+        never write one run at once.
+
+        While held, a background thread refreshes the file's modification time every
+        :data:`LOCK_HEARTBEAT_S` seconds. A lock is taken over when it is stale: left by a dead
+        process on this host, or by a process on another host (a Ray worker) whose heartbeat
+        stopped more than :data:`LOCK_STALE_AFTER_S` seconds ago.
 
         :raises ValueError: another live process holds the lock.
         """
@@ -189,10 +202,12 @@ class RunDir:
                 fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             except FileExistsError:
                 holder = _read_lock(self.lock_path)
-                if holder is not None and _is_alive(holder):
+                if holder is not None and _is_alive(holder, _lock_age(self.lock_path)):
                     raise ValueError(
                         f"run {str(self.path)!r} is being written by pid {holder.get('pid')} on "
-                        f"{holder.get('host')!r} (lock {str(self.lock_path)!r}); not touching it"
+                        f"{holder.get('host')!r} (lock {str(self.lock_path)!r}, refreshed "
+                        f"{_lock_age(self.lock_path):.0f} s ago; a lock from another host is "
+                        f"taken over once it is {LOCK_STALE_AFTER_S:.0f} s old); not touching it"
                     ) from None
                 self.lock_path.unlink(missing_ok=True)  # stale: its process is gone
                 continue
@@ -201,9 +216,19 @@ class RunDir:
             break
         else:  # pragma: no cover - another process re-created the lock in between
             raise ValueError(f"could not take the lock {str(self.lock_path)!r}")
+        stop = threading.Event()
+        heartbeat = threading.Thread(
+            target=_refresh_lock,
+            args=(self.lock_path, stop, LOCK_HEARTBEAT_S),
+            name=f"lock heartbeat {self.path.name}",
+            daemon=True,
+        )
+        heartbeat.start()
         try:
             yield
         finally:
+            stop.set()
+            heartbeat.join()
             self.lock_path.unlink(missing_ok=True)
 
     def claim(self, config: Mapping[str, Any]) -> str:
@@ -254,10 +279,26 @@ def _read_lock(path: Path) -> dict[str, Any] | None:
         return None  # vanished or half-written: treated as stale
 
 
-def _is_alive(holder: Mapping[str, Any]) -> bool:
-    """Whether a lock's process still runs (locks from other hosts are assumed alive)."""
+def _refresh_lock(path: Path, stop: threading.Event, every: float) -> None:
+    """Touch ``path`` every ``every`` seconds until ``stop`` is set (the lock's heartbeat)."""
+    while not stop.wait(every):
+        with contextlib.suppress(OSError):  # a vanished lock is the caller's to notice
+            os.utime(path)
+
+
+def _lock_age(path: Path) -> float:
+    """Seconds since the lock file was last written or refreshed (0 if it vanished)."""
+    try:
+        return max(0.0, time.time() - path.stat().st_mtime)
+    except OSError:
+        return 0.0
+
+
+def _is_alive(holder: Mapping[str, Any], age: float) -> bool:
+    """Whether a lock's process still runs: on this host, asked of the OS; on another host,
+    judged by the heartbeat (refreshed less than :data:`LOCK_STALE_AFTER_S` seconds ago)."""
     if holder.get("host") != socket.gethostname():
-        return True
+        return age < LOCK_STALE_AFTER_S
     try:
         os.kill(int(holder["pid"]), 0)
     except (KeyError, TypeError, ValueError, ProcessLookupError):
