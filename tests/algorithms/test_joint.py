@@ -107,6 +107,24 @@ def policy_output_of_last(policy: ActorCriticPolicy) -> th.Tensor:
     return dist.distribution.probs if hasattr(dist.distribution, "probs") else dist.mode()
 
 
+def test_integer_image_observations_keep_the_noisy_half_unrounded() -> None:
+    """uint8 images (SB3 divides them by 255): x stays uint8 in the buffer, y = x + noise is
+    float; the joint pass must not cast y back to uint8."""
+    space = spaces.Box(0, 255, (3, 8, 8), np.uint8)
+    th.manual_seed(0)
+    policy = ActorCriticPolicy(space, spaces.Discrete(3), lambda _: 1e-3, net_arch=[16])
+    gen = th.Generator().manual_seed(0)
+    x = th.randint(0, 256, (16, 3, 8, 8), generator=gen, dtype=th.uint8)
+    y = UniformNoise(20.0)(x, generator=gen)
+    assert y.dtype == th.float32 and not th.equal(y, y.round())
+    actions = th.randint(0, 3, (16,), generator=gen)
+    joint = evaluate_actions_jointly(policy, x, y, actions)
+    values, log_prob, _ = policy.evaluate_actions(x, actions)
+    assert th.allclose(joint.values, values, atol=1e-6)
+    assert th.allclose(joint.log_prob, log_prob, atol=1e-6)
+    assert th.allclose(joint.out_y, policy_output(policy, y), atol=1e-6)
+
+
 def test_joint_critic_latent_gives_the_q_head_values() -> None:
     model = LRPPO("MlpPolicy", lava_env(), robustness=KD(UniformNoise(0.5)), **SMALL)
     x, y, actions = batch(model.policy, 16, seed=2)

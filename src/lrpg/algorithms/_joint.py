@@ -96,7 +96,12 @@ def evaluate_actions_jointly(
             f"disturbed observations have shape {tuple(disturbed.shape)}, expected {tuple(obs.shape)}"
         )
     n = obs.shape[0]
-    both = th.cat([obs, disturbed.to(obs.dtype)])
+    # one floating dtype for both halves: integer observations (uint8 images) must not round
+    # the noisy ones; preprocessing gives the same features for x as from its own dtype
+    dtype = disturbed.dtype if disturbed.is_floating_point() else th.float32
+    if obs.is_floating_point():
+        dtype = th.promote_types(obs.dtype, dtype)
+    both = th.cat([obs.to(dtype), disturbed.to(dtype)])
     if policy.share_features_extractor:
         pi_features = BaseModel.extract_features(policy, both, policy.features_extractor)
         vf_features = pi_features[:n]
