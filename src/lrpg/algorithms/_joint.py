@@ -7,7 +7,9 @@ features extractor over the concatenated batch ``[x, y]``. The maths is that of 
 passes, row for row; only the floating-point rounding of the batched kernels may differ (the
 tests bound it). On the CPU a small convolutional network costs little more for ``2n`` rows
 than for ``n`` when ``n`` is small, because its cost is mostly per call: for the paper's
-MiniGrid CNN at PPO's minibatch of 64 the joint pass saves about half of the robust term's cost
+MiniGrid CNN at PPO's minibatch of 64 the joint pass cuts the robust term's cost by about two
+thirds with ``KT(target="clean")``, which needs the backward pass through ``pi(y)``, and by
+about a seventh with eq. 7's direction, whose pass on ``y`` needs no gradient
 (``docs/performance.md``). For large batches (A2C's 1024-row update) two passes are cheaper,
 hence the row limit in :class:`lrpg.algorithms._lrpg.LexicographicMixin`.
 
