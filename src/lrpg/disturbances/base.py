@@ -80,6 +80,13 @@ def check_positive_int(name: str, value: Any) -> int:
     return int(value)
 
 
+def check_nonnegative_int(name: str, value: Any) -> int:
+    """Return ``value`` as an int, or raise ``ValueError`` unless it is an integer >= 0 (a seed)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+    return int(value)
+
+
 def float_copy(obs: torch.Tensor) -> torch.Tensor:
     """Detached copy of ``obs`` in a floating dtype (integer observations become float32)."""
     if not isinstance(obs, torch.Tensor):

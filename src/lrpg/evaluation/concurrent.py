@@ -24,7 +24,7 @@ import torch
 from stable_baselines3.common.vec_env import VecEnv
 from tqdm.auto import tqdm
 
-from lrpg.disturbances.base import Perturbation, check_positive_int
+from lrpg.disturbances.base import Perturbation, check_nonnegative_int, check_positive_int
 from lrpg.evaluation.rollout import (
     EvaluationResult,
     _check_finite,
@@ -144,8 +144,7 @@ def evaluate_protocol(
     n_episodes = check_positive_int("n_episodes", n_episodes)
     if not protocol:
         raise ValueError("protocol must name at least one condition, got an empty mapping")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = check_nonnegative_int("seed", seed)
     n_conditions = len(protocol)
     created = not isinstance(env, VecEnv)
     if created:

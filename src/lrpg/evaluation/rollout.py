@@ -34,7 +34,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, unwrap_vec_nor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from tqdm.auto import tqdm
 
-from lrpg.disturbances.base import Perturbation, check_positive_int
+from lrpg.disturbances.base import Perturbation, check_nonnegative_int, check_positive_int
 
 #: What ``evaluate`` accepts as an environment.
 EnvLike = VecEnv | gym.Env | Callable[[], gym.Env | VecEnv]
@@ -298,8 +298,7 @@ def evaluate(
     :raises ValueError: on bad arguments and on observations containing NaN.
     """
     n_episodes = check_positive_int("n_episodes", n_episodes)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = check_nonnegative_int("seed", seed)
     disturb = _Disturber(model, perturbation)
     noise_seed = int(seed if perturbation_seed is None else perturbation_seed)
     venv, created = _as_vec_env(env, n_envs, n_episodes)
