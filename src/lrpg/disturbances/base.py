@@ -87,16 +87,6 @@ def check_nonnegative_int(name: str, value: Any) -> int:
     return int(value)
 
 
-def float_copy(obs: torch.Tensor) -> torch.Tensor:
-    """Detached copy of ``obs`` in a floating dtype (integer observations become float32)."""
-    if not isinstance(obs, torch.Tensor):
-        raise ValueError(f"obs must be a torch.Tensor, got {type(obs).__name__}")
-    obs = obs.detach()
-    if obs.is_floating_point():
-        return obs.clone()
-    return obs.to(torch.float32)
-
-
 def as_float(obs: torch.Tensor) -> torch.Tensor:
     """``obs`` detached, in a floating dtype; not copied when it is floating already.
 
@@ -107,6 +97,12 @@ def as_float(obs: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"obs must be a torch.Tensor, got {type(obs).__name__}")
     obs = obs.detach()
     return obs if obs.is_floating_point() else obs.to(torch.float32)
+
+
+def float_copy(obs: torch.Tensor) -> torch.Tensor:
+    """Detached copy of ``obs`` in a floating dtype (integer observations become float32)."""
+    x = as_float(obs)
+    return x.clone() if x.dtype == obs.dtype else x  # the float32 conversion is a copy already
 
 
 def sample_like(kind: str, like: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
