@@ -201,12 +201,12 @@ class RunDir:
             try:
                 fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             except FileExistsError:
-                holder = _read_lock(self.lock_path)
-                if holder is not None and _is_alive(holder, _lock_age(self.lock_path)):
+                holder, age = _read_lock(self.lock_path), _lock_age(self.lock_path)
+                if holder is not None and _is_alive(holder, age):
                     raise ValueError(
                         f"run {str(self.path)!r} is being written by pid {holder.get('pid')} on "
                         f"{holder.get('host')!r} (lock {str(self.lock_path)!r}, refreshed "
-                        f"{_lock_age(self.lock_path):.0f} s ago; a lock from another host is "
+                        f"{age:.0f} s ago; a lock from another host is "
                         f"taken over once it is {LOCK_STALE_AFTER_S:.0f} s old); not touching it"
                     ) from None
                 self.lock_path.unlink(missing_ok=True)  # stale: its process is gone
