@@ -132,31 +132,20 @@ def a2c_group(seed: int) -> list[Entry]:
 
     hp, kwargs = _hyperparams("a2c", LAVAGAP)
     common = dict(seed=seed, device="cpu", **kwargs)
-    no_warmup = {"warmup_fraction": 0.0}
+
+    def lra2c(objective: type[KT] | type[KD]) -> Any:
+        return LRA2C(
+            "MlpPolicy",
+            _env(LAVAGAP, hp, seed),
+            robustness=objective(design_kernel(LAVAGAP, "uniform")),
+            lexicographic={"warmup_fraction": 0.0},
+            **common,
+        )
+
     return [
         Entry("A2C", lambda: A2C("MlpPolicy", _env(LAVAGAP, hp, seed), **common)),
-        Entry(
-            "LRA2C(K_T^u)",
-            lambda: LRA2C(
-                "MlpPolicy",
-                _env(LAVAGAP, hp, seed),
-                robustness=KT(design_kernel(LAVAGAP, "uniform")),
-                lexicographic=no_warmup,
-                **common,
-            ),
-            baseline="A2C",
-        ),
-        Entry(
-            "LRA2C(K_D)",
-            lambda: LRA2C(
-                "MlpPolicy",
-                _env(LAVAGAP, hp, seed),
-                robustness=KD(design_kernel(LAVAGAP, "uniform")),
-                lexicographic=no_warmup,
-                **common,
-            ),
-            baseline="A2C",
-        ),
+        Entry("LRA2C(K_T^u)", lambda: lra2c(KT), baseline="A2C"),
+        Entry("LRA2C(K_D)", lambda: lra2c(KD), baseline="A2C"),
     ]
 
 
