@@ -52,11 +52,11 @@ class MaxPool2x2(nn.Module):
     """``nn.MaxPool2d(kernel_size=2)`` (stride 2, no padding) for 4-d inputs, bit for bit, faster.
 
     PyTorch's CPU max-pool on contiguous (NCHW) tensors works plane by plane, which for the
-    many tiny 6x6 planes of :class:`MiniGridCNN` costs far more than the comparisons: on 64 x 16
-    x 6 x 6 (one PPO minibatch) about 165 us forward and 235 us forward + backward, 510 / 630 us
-    on twice that batch (``docs/performance.md``). This module pools a channels-last copy (the
-    kernel then runs over the channels in one go) and returns a contiguous result; its backward
-    scatters the gradient to the recorded argmax positions. A maximum is an exact selection and
+    many tiny 6x6 planes of :class:`MiniGridCNN` costs far more than the comparisons. This
+    module is about three times faster forward, and about 1.6 times with backward, on 64 or 128
+    observations (``benchmarks/bench_joint_pass.py``, ``docs/performance.md``). It pools a
+    channels-last copy (the kernel then runs over the channels in one go) and returns a
+    contiguous result; its backward scatters the gradient to the recorded argmax positions. A maximum is an exact selection and
     ties go to the same (first) position, so values and gradients equal ``nn.MaxPool2d(2)``'s
     exactly; ``tests/test_nets.py`` checks it, ties and NaNs included. Not twice differentiable.
     On other devices than the CPU it is ``F.max_pool2d(x, 2)``.
