@@ -37,9 +37,11 @@ def test_states_and_claim(tmp_path: Path):
     assert run.state == "new"
     assert run.claim(config) == "new" and run.read_config() == config
     assert run.state == "partial"  # config written, nothing trained yet
-    run.mark(TRAINED_MARKER)
+    (run.path / "model.zip").write_bytes(b"weights")
+    run.mark(TRAINED_MARKER, files=("model.zip",))
     assert run.state == "trained" and run.claim(config) == "trained"
-    run.mark(DONE_MARKER)
+    (run.path / "evaluation.json").write_text('{"conditions": {"clean": {"returns": [1.0]}}}')
+    run.mark(DONE_MARKER, files=("evaluation.json",))
     assert run.state == "done" and run.is_complete and run.claim(config) == "done"
 
 

@@ -92,13 +92,26 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from lrpg.experiments.rundir import RunDir
+    from lrpg.experiments.config import validate_run_config
+    from lrpg.experiments.rundir import TRAINED_MARKER, RunDir
     from lrpg.experiments.train import execute_run
 
     run = RunDir(args.run_dir)
     if run.state not in ("trained", "done"):
         raise ValueError(f"{args.run_dir!r} holds no trained model (state: {run.state})")
-    result = execute_run(run.read_config(), run.path, progress=not args.no_progress)
+    config = run.read_config()
+    try:
+        validate_run_config(config)
+    except ValueError as error:
+        raise ValueError(f"{str(run.config_path)!r}: {error}") from None
+    problems = run.damaged(TRAINED_MARKER)
+    if problems and not args.trust:
+        raise ValueError(
+            f"{args.run_dir!r}: {'; '.join(problems)}. Refusing to load a model this run did not "
+            "write. `lrpg sweep` retrains such a run; `--trust` loads it with SB3's own loader, "
+            "which runs any code stored in the file: only for files from a source you trust."
+        )
+    result = execute_run(config, run.path, progress=not args.no_progress, trust=args.trust)
     print(f"{result['status']}: {result['run']}")
     return 0
 
@@ -148,6 +161,13 @@ def register(subparsers: Any) -> None:
     )
     evaluate.add_argument("run_dir")
     evaluate.add_argument("--no-progress", action="store_true")
+    evaluate.add_argument(
+        "--trust",
+        action="store_true",
+        help="load model.zip and vecnormalize.pkl with SB3's loaders, which unpickle them and so "
+        "run any code stored in them (for runs from before the pickle-free format, or foreign "
+        "models, from a source you trust); without it nothing is unpickled",
+    )
     evaluate.set_defaults(func=_guard(_evaluate))
 
     report = subparsers.add_parser("report", help="tables and plots from sweep directories")

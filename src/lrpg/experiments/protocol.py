@@ -145,33 +145,60 @@ def envs_per_condition(protocol: Mapping[str, Any]) -> int:
 
 
 def make_eval_env(
-    config: Mapping[str, Any], run_path: str | os.PathLike[str], n_envs: int | None = None
+    config: Mapping[str, Any],
+    run_path: str | os.PathLike[str],
+    n_envs: int | None = None,
+    trust: bool = False,
 ) -> Any:
     """The evaluation environment of a run: same wrappers, frozen VecNormalize statistics.
+
+    The statistics are read from ``vecnormalize.npz`` (plain arrays). A run that holds only the
+    older ``vecnormalize.pkl`` (a pickle: loading it runs code stored in it) is refused unless
+    ``trust``.
 
     :param n_envs: number of environments (default: :func:`envs_per_condition`).
     """
     from stable_baselines3.common.vec_env import VecNormalize
 
     from lrpg.envs import make_vec_env
-    from lrpg.experiments.rundir import VECNORMALIZE_FILE
+    from lrpg.experiments.artifacts import UnsafeFileError, load_vecnormalize
+    from lrpg.experiments.rundir import LEGACY_VECNORMALIZE_FILE, VECNORMALIZE_FILE
 
     protocol = config["protocol"]
     if n_envs is None:
         n_envs = envs_per_condition(protocol)
+    if not config["hyperparams"].get("normalize"):
+        return make_vec_env(config["env_id"], n_envs=n_envs, seed=protocol["episode_seed"])
+    stats, legacy = Path(run_path) / VECNORMALIZE_FILE, Path(run_path) / LEGACY_VECNORMALIZE_FILE
+    if not stats.exists() and legacy.exists() and not trust:
+        raise UnsafeFileError(
+            f"{str(legacy)!r} is a pickle: loading it would run any code stored in it, so it is "
+            f"refused (this run predates {VECNORMALIZE_FILE}). If you trust where the run "
+            "directory came from, evaluate it with `lrpg evaluate DIR --trust`."
+        )
     venv = make_vec_env(config["env_id"], n_envs=n_envs, seed=protocol["episode_seed"])
-    stats = Path(run_path) / VECNORMALIZE_FILE
-    if config["hyperparams"].get("normalize"):
-        venv = VecNormalize.load(str(stats), venv)
-        venv.training = False
-        venv.norm_reward = False
-    return venv
+    try:
+        if stats.exists() or not legacy.exists():
+            return load_vecnormalize(stats, venv)
+        normalizer = VecNormalize.load(str(legacy), venv)
+    except BaseException:
+        venv.close()
+        raise
+    normalizer.training = False
+    normalizer.norm_reward = False
+    return normalizer
 
 
 def evaluate_agent(
-    model: Any, config: Mapping[str, Any], run_path: str | os.PathLike[str], progress: bool = False
+    model: Any,
+    config: Mapping[str, Any],
+    run_path: str | os.PathLike[str],
+    progress: bool = False,
+    trust: bool = False,
 ) -> dict[str, Any]:
     """Score one trained agent under every condition of ``config['protocol']``, side by side.
+
+    ``trust`` lets :func:`make_eval_env` read a legacy ``vecnormalize.pkl``.
 
     :returns: ``{"conditions": {name: {"returns": [...], "lengths": [...]}}, "run": {...},
         "protocol": {...}, "noise": {...}}``: per-episode values, JSON-serialisable.
@@ -185,7 +212,7 @@ def evaluate_agent(
     }
     outcomes = evaluate_protocol(
         model,
-        lambda n_envs: make_eval_env(config, run_path, n_envs=n_envs),
+        lambda n_envs: make_eval_env(config, run_path, n_envs=n_envs, trust=trust),
         perturbations,
         n_episodes=protocol["n_episodes"],
         seed=protocol["episode_seed"],

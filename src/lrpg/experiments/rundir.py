@@ -3,20 +3,26 @@
 Layout of a run directory::
 
     config.yaml         the resolved run config (written first)
-    model.zip           the trained SB3 model
-    vecnormalize.pkl    VecNormalize statistics (continuous environments)
+    model.zip           the trained SB3 model (only its weights are ever read back)
+    training_state.json training counters and the lexicographic state, plain JSON
+    vecnormalize.npz    VecNormalize statistics, plain arrays (continuous environments)
     monitor/            SB3 Monitor CSV files, one per training environment
     progress.csv        SB3 logger CSV (learning curves)
     tb/                 TensorBoard event files
-    TRAINED             marker: training finished and model files are in place
+    TRAINED             marker: training finished and model files are in place (their SHA-256)
     evaluation.json     the protocol's per-episode returns and lengths
-    DONE                marker: the run is complete (written last)
+    DONE                marker: the run is complete (written last; evaluation.json's SHA-256)
 
 Every result file is written to a temporary name in the same directory and moved into place
 with :func:`os.replace`, which is atomic on POSIX: a reader sees the old file or the new one,
 never half of one. A run is complete exactly when ``DONE`` exists; the report reads nothing
 else. A run found without ``TRAINED`` was interrupted during training: its files are moved,
-not deleted, to ``<sweep>/_aborted/`` and the run starts again from scratch.
+not deleted, to ``<sweep>/_aborted/`` and the run starts again from scratch; so is a run whose
+model files no longer match the digests in ``TRAINED`` (truncated, replaced). An
+``evaluation.json`` that does not match ``DONE`` is moved aside and the run evaluated again.
+
+Nothing in a run directory is unpickled when it is resumed or evaluated
+(:mod:`lrpg.experiments.artifacts`): a directory from someone else is safe to open.
 """
 
 from __future__ import annotations
@@ -37,7 +43,10 @@ import yaml
 
 CONFIG_FILE = "config.yaml"
 MODEL_FILE = "model.zip"
-VECNORMALIZE_FILE = "vecnormalize.pkl"
+TRAINING_STATE_FILE = "training_state.json"
+VECNORMALIZE_FILE = "vecnormalize.npz"
+#: what runs written before the npz format hold: a pickle, read only with ``--trust``
+LEGACY_VECNORMALIZE_FILE = "vecnormalize.pkl"
 MONITOR_DIR = "monitor"
 
 #: A lock's holder refreshes the lock file's modification time this often (seconds).
@@ -54,8 +63,32 @@ DONE_MARKER = "DONE"
 ABORTED_DIR = "_aborted"
 
 
+def fsync_file(path: str | os.PathLike[str]) -> None:
+    """Flush a file's data to the disk (so that a power loss cannot leave it empty)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_dir(path: str | os.PathLike[str]) -> None:
+    """Flush a directory's entries (a rename into it survives a power loss once this returns)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:  # pragma: no cover - platforms that cannot open directories
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - file systems that refuse fsync on directories
+        pass
+    finally:
+        os.close(fd)
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, replace)."""
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, replace,
+    fsync of the folder)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -68,6 +101,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    fsync_dir(path.parent)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -89,16 +123,19 @@ def atomic_save(path: str | os.PathLike[str], save: Callable[[Path], None]) -> N
     """Atomically produce ``path`` with a saver that writes to a given path (``model.save``).
 
     The saver writes to a temporary name with the same suffix in the same folder, which is
-    then moved into place.
+    flushed to the disk (fsync), moved into place, and the folder flushed too: after a power
+    loss ``path`` is the old file or the complete new one, never an empty one.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
     try:
         save(tmp)
+        fsync_file(tmp)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+    fsync_dir(path.parent)
 
 
 def read_yaml(path: str | os.PathLike[str]) -> Any:
@@ -131,6 +168,14 @@ class RunDir:
         return self.path / VECNORMALIZE_FILE
 
     @property
+    def legacy_vecnormalize_path(self) -> Path:
+        return self.path / LEGACY_VECNORMALIZE_FILE
+
+    @property
+    def training_state_path(self) -> Path:
+        return self.path / TRAINING_STATE_FILE
+
+    @property
     def evaluation_path(self) -> Path:
         return self.path / EVALUATION_FILE
 
@@ -154,12 +199,78 @@ class RunDir:
         return read_yaml(self.config_path)
 
     def read_evaluation(self) -> dict[str, Any]:
-        return json.loads(self.evaluation_path.read_text())
+        """The run's ``evaluation.json``, checked against the digest in ``DONE``.
 
-    def mark(self, marker: str, info: Mapping[str, Any] | None = None) -> None:
-        """Write a marker file (``TRAINED`` or ``DONE``) atomically, with a JSON payload."""
-        payload = {"time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **(info or {})}
+        :raises ValueError: naming the file, when it is missing, not JSON, not an evaluation,
+            or not the file ``DONE`` vouches for.
+        """
+        problems = self.damaged(DONE_MARKER)
+        if problems:
+            raise ValueError(
+                f"run {str(self.path)!r} is damaged: {'; '.join(problems)}. Run the sweep again "
+                "to evaluate it afresh (the damaged files are moved to _aborted/)."
+            )
+        return _read_evaluation_file(self.evaluation_path)
+
+    def mark(
+        self,
+        marker: str,
+        info: Mapping[str, Any] | None = None,
+        files: tuple[str, ...] = (),
+    ) -> None:
+        """Write a marker file (``TRAINED`` or ``DONE``) atomically, with a JSON payload.
+
+        :param files: names of files in the run directory that the marker vouches for: their
+            SHA-256 is recorded under ``files`` and checked by :meth:`damaged`.
+        """
+        from lrpg.experiments.artifacts import file_digest
+
+        payload: dict[str, Any] = {
+            "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            **(info or {}),
+        }
+        if files:
+            payload["files"] = {name: file_digest(self.path / name) for name in files}
         atomic_write_json(self.path / marker, payload)
+
+    def damaged(self, marker: str) -> list[str]:
+        """What is wrong with the files a marker vouches for (empty: intact, or no marker).
+
+        Files whose SHA-256 the marker recorded must match it; markers written before digests
+        were recorded are checked on content instead (``model.zip`` a readable zip with a
+        ``policy.pth``, ``evaluation.json`` an evaluation).
+        """
+        from lrpg.experiments.artifacts import file_digest
+
+        marker_path = self.path / marker
+        if not marker_path.exists():
+            return []
+        try:
+            payload = json.loads(marker_path.read_text())
+            recorded = payload.get("files", {}) if isinstance(payload, dict) else None
+            if not isinstance(recorded, dict):
+                raise ValueError("not a marker payload")
+        except (OSError, ValueError) as error:
+            return [f"{marker} is unreadable ({error})"]
+        problems: list[str] = []
+        for name, digest in sorted(recorded.items()):
+            path = self.path / str(name)
+            if not path.is_file():
+                problems.append(f"{name} is missing")
+            elif file_digest(path) != digest:
+                problems.append(
+                    f"{name} does not match the SHA-256 recorded in {marker} "
+                    "(truncated, corrupted or replaced)"
+                )
+        if marker == TRAINED_MARKER and MODEL_FILE not in recorded:
+            problems += _check_model_zip(self.model_path)
+        if marker == DONE_MARKER:
+            try:
+                _read_evaluation_file(self.evaluation_path)
+            except ValueError as error:
+                if not problems:
+                    problems.append(str(error))
+        return problems
 
     def archive(self, archive_root: str | os.PathLike[str] | None = None) -> Path:
         """Move this run's files aside (never delete them) and return where they went.
@@ -167,15 +278,31 @@ class RunDir:
         The destination is ``<archive_root>/<run name>-<UTC time>[-n]``; by default
         ``archive_root`` is ``_aborted`` beside the run directory.
         """
+        destination = self._archive_destination(archive_root)
+        shutil.move(str(self.path), str(destination))
+        return destination
+
+    def archive_files(self, names: tuple[str, ...]) -> Path:
+        """Move some of this run's files (those that exist) aside, into a new folder of
+        ``_aborted/``; return the folder."""
+        destination = self._archive_destination(None, suffix="-damaged")
+        destination.mkdir(parents=True)
+        for name in names:
+            if (self.path / name).exists():
+                shutil.move(str(self.path / name), str(destination / name))
+        return destination
+
+    def _archive_destination(
+        self, archive_root: str | os.PathLike[str] | None, suffix: str = ""
+    ) -> Path:
         root = Path(archive_root) if archive_root is not None else self.path.parent / ABORTED_DIR
         root.mkdir(parents=True, exist_ok=True)
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        destination = root / f"{self.path.name}-{stamp}"
+        destination = root / f"{self.path.name}-{stamp}{suffix}"
         counter = 1
         while destination.exists():
-            destination = root / f"{self.path.name}-{stamp}-{counter}"
+            destination = root / f"{self.path.name}-{stamp}{suffix}-{counter}"
             counter += 1
-        shutil.move(str(self.path), str(destination))
         return destination
 
     @property
@@ -231,13 +358,20 @@ class RunDir:
             heartbeat.join()
             self.lock_path.unlink(missing_ok=True)
 
-    def claim(self, config: Mapping[str, Any]) -> str:
+    def claim(self, config: Mapping[str, Any], verify_model: bool = True) -> str:
         """Prepare the directory for ``config`` and return the state to resume from.
 
         * ``done`` or ``trained`` with the same config: resume from there;
         * ``partial``: the interrupted files are archived and the run starts afresh;
+        * ``done`` with an ``evaluation.json`` that does not match ``DONE``: both are moved to
+          ``_aborted/`` and the run resumes as ``trained`` (evaluated again);
+        * ``trained`` with model files that do not match ``TRAINED``: archived and trained afresh
+          (unless not ``verify_model``: ``lrpg evaluate --trust`` on a model it was given);
         * a stored config that differs from ``config``: ``ValueError`` (nothing is touched).
+
+        What was repaired is listed in :attr:`notes`.
         """
+        self.notes: list[str] = []
         state = self.state
         if state in ("done", "trained", "partial") and self.config_path.exists():
             stored = self.read_config()
@@ -247,6 +381,13 @@ class RunDir:
                     f"(differing keys: {sorted(diff_keys(stored, config))}); refusing to reuse "
                     "it. Use another output directory."
                 )
+        if state == "done" and (problems := self.damaged(DONE_MARKER)):
+            moved = self.archive_files((EVALUATION_FILE, DONE_MARKER))
+            self.notes.append(f"{'; '.join(problems)}: moved to {str(moved)!r}, evaluating again")
+            state = "trained"
+        if state == "trained" and verify_model and (problems := self.damaged(TRAINED_MARKER)):
+            self.notes.append(f"{'; '.join(problems)}: run archived, training again")
+            state = "partial"
         if state == "partial":
             self.archive()
             state = "new"
@@ -270,6 +411,40 @@ def diff_keys(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> s
 
 
 _MISSING = object()
+
+
+def _read_evaluation_file(path: Path) -> dict[str, Any]:
+    """An ``evaluation.json``, parsed and checked for its ``conditions``; errors name the file."""
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{str(path)!r} is missing") from None
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{str(path)!r} is not valid JSON ({error})") from None
+    conditions = data.get("conditions") if isinstance(data, dict) else None
+    if not isinstance(conditions, dict) or not all(
+        isinstance(c, dict) and isinstance(c.get("returns"), list) for c in conditions.values()
+    ):
+        raise ValueError(f"{str(path)!r} is not an evaluation (no conditions with returns)")
+    return data
+
+
+def _check_model_zip(path: Path) -> list[str]:
+    """Problems with a ``model.zip`` whose digest no marker recorded (older runs)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+            if bad is not None:
+                return [f"{path.name}: member {bad!r} is corrupted"]
+            if "policy.pth" not in archive.namelist():
+                return [f"{path.name} holds no policy.pth"]
+    except FileNotFoundError:
+        return [f"{path.name} is missing"]
+    except (OSError, zipfile.BadZipFile) as error:
+        return [f"{path.name} is not a readable zip ({error})"]
+    return []
 
 
 def _read_lock(path: Path) -> dict[str, Any] | None:

@@ -181,15 +181,24 @@ def run_sweep(
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
     planned = prepare_sweep_dir(out, spec, allow_changes=allow_changes)
-    pending = [(str(path), config) for path, config in planned if not RunDir(path).is_complete]
+    # a DONE run whose evaluation.json is damaged is evaluated again (claim() repairs it)
+    intact = {str(path) for path, _ in planned if _is_intact(RunDir(path))}
+    pending = [(str(path), config) for path, config in planned if str(path) not in intact]
     results = [
         {"run": str(path), "status": "skipped", "resumed_from": "done"}
         for path, _ in planned
-        if RunDir(path).is_complete
+        if str(path) in intact
     ]
     runner = _run_ray if backend == "ray" else _run_local
     results += runner(pending, workers, address, progress, len(planned), len(results), on_result)
     return results
+
+
+def _is_intact(run: RunDir) -> bool:
+    """Complete, and its ``evaluation.json`` is the one ``DONE`` vouches for."""
+    from lrpg.experiments.rundir import DONE_MARKER
+
+    return run.is_complete and not run.damaged(DONE_MARKER)
 
 
 def _bar(total: int, initial: int, progress: bool) -> Any:

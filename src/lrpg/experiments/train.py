@@ -3,6 +3,11 @@
 :func:`execute_run` is what every backend (the CLI's ``lrpg train``, the local process pool and
 Ray) calls. It is resumable: a finished run is skipped, a trained one is only evaluated, and an
 interrupted one is archived and started again (see :mod:`lrpg.experiments.rundir`).
+
+A trained model is read back by :func:`load_model` without unpickling anything: the model is
+rebuilt from the validated config and only its weights are read (:mod:`~lrpg.experiments.
+artifacts`). ``trust=True`` uses SB3's own ``load`` instead, which executes code stored in the
+zip; it is for runs written before this format, from a source the user trusts.
 """
 
 from __future__ import annotations
@@ -16,9 +21,13 @@ from typing import Any
 from lrpg.experiments.methods import get_method
 from lrpg.experiments.rundir import (
     DONE_MARKER,
+    EVALUATION_FILE,
+    MODEL_FILE,
     MONITOR_DIR,
     TENSORBOARD_DIR,
     TRAINED_MARKER,
+    TRAINING_STATE_FILE,
+    VECNORMALIZE_FILE,
     RunDir,
     atomic_save,
     atomic_write_json,
@@ -101,8 +110,15 @@ def build_model(
     )
 
 
+def trained_files(config: Mapping[str, Any]) -> tuple[str, ...]:
+    """The files :func:`train` writes and the ``TRAINED`` marker vouches for."""
+    files = (MODEL_FILE, TRAINING_STATE_FILE)
+    return (*files, VECNORMALIZE_FILE) if config["hyperparams"].get("normalize") else files
+
+
 def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dict[str, float]:
-    """Train the run's agent and save model.zip (+ vecnormalize.pkl) atomically.
+    """Train the run's agent and save model.zip, training_state.json (+ vecnormalize.npz)
+    atomically.
 
     The SB3 logger writes ``progress.csv`` and TensorBoard files into the run directory.
     :returns: ``{"train_seconds": wall time, "train_cpu_seconds": this process's CPU time}``
@@ -130,58 +146,92 @@ def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dic
             "train_seconds": time.perf_counter() - start,
             "train_cpu_seconds": time.process_time() - cpu_start,
         }
+        from lrpg.experiments.artifacts import save_vecnormalize, write_training_state
+
         atomic_save(run.model_path, lambda path: model.save(path))
+        write_training_state(model, run.training_state_path)
         if config["hyperparams"].get("normalize"):
-            atomic_save(run.vecnormalize_path, lambda path: env.save(str(path)))
+            save_vecnormalize(model.get_vec_normalize_env(), run.vecnormalize_path)
         model.logger.close()
     finally:
         env.close()
     return elapsed
 
 
-def load_model(config: Mapping[str, Any], run: RunDir) -> Any:
-    """Load a run's trained model (on CPU) with its method's class."""
-    cls = get_method(config["method"]).algorithm_class()
-    return cls.load(str(run.model_path), device="cpu")
+def load_model(config: Mapping[str, Any], run: RunDir, trust: bool = False) -> Any:
+    """A run's trained model (on CPU), read back without unpickling anything.
+
+    The model is built from ``config`` (validated by the caller) on a fresh environment, its
+    weights are read from ``model.zip``'s ``*.pth`` members (``torch.load(weights_only=True)``)
+    and its counters and lexicographic state from ``training_state.json``; the zip's ``data``
+    member, a pickle, is never opened.
+
+    :param trust: load with SB3's ``<Algorithm>.load`` instead, which unpickles ``data`` and so
+        runs any code stored in the zip: only for files from a source you trust (runs written
+        before ``training_state.json`` existed load either way).
+    :raises ValueError: naming the file that cannot be read or does not fit the config.
+    """
+    if trust:
+        cls = get_method(config["method"]).algorithm_class()
+        return cls.load(str(run.model_path), device="cpu")
+    from lrpg.envs import make_vec_env
+    from lrpg.experiments.artifacts import load_weights, read_training_state
+
+    env = make_vec_env(config["env_id"], n_envs=1, seed=config["seed"])
+    try:
+        model = build_model(config, env)
+    finally:
+        env.close()
+    load_weights(model, run.model_path)
+    read_training_state(model, run.training_state_path)
+    return model
 
 
 def execute_run(
-    config: Mapping[str, Any], run_path: str | os.PathLike[str], progress: bool = False
+    config: Mapping[str, Any],
+    run_path: str | os.PathLike[str],
+    progress: bool = False,
+    trust: bool = False,
 ) -> dict[str, Any]:
     """Train (unless trained) and evaluate (unless done) one run; return a status summary.
 
     Safe to call again after a crash at any point: only complete files are ever in place, and
-    the ``DONE`` marker is written last.
+    the ``DONE`` marker is written last. Nothing is unpickled unless ``trust`` (see
+    :func:`load_model`).
     """
     run = RunDir(run_path)
     with run.locked():
-        return _execute_locked(config, run, progress)
+        return _execute_locked(config, run, progress, trust)
 
 
-def _execute_locked(config: Mapping[str, Any], run: RunDir, progress: bool) -> dict[str, Any]:
+def _execute_locked(
+    config: Mapping[str, Any], run: RunDir, progress: bool, trust: bool = False
+) -> dict[str, Any]:
     from lrpg.experiments.protocol import evaluate_agent
 
-    state = run.claim(config)
+    state = run.claim(config, verify_model=not trust)
     summary: dict[str, Any] = {"run": str(run.path), "resumed_from": state}
+    if run.notes:
+        summary["repaired"] = list(run.notes)
     if state == "done":
         return {**summary, "status": "skipped"}
     if state == "new":
         timing = train(config, run, progress=progress)
         summary.update(timing)
-        run.mark(TRAINED_MARKER, timing)
+        run.mark(TRAINED_MARKER, timing, files=trained_files(config))
     import torch
 
     torch.set_num_threads(1)
-    model = load_model(config, run)
+    model = load_model(config, run, trust=trust)
     start, cpu_start = time.perf_counter(), time.process_time()
-    evaluation = evaluate_agent(model, config, run.path, progress=progress)
+    evaluation = evaluate_agent(model, config, run.path, progress=progress, trust=trust)
     timing = {
         "eval_seconds": time.perf_counter() - start,
         "eval_cpu_seconds": time.process_time() - cpu_start,
     }
     summary.update(timing)
     atomic_write_json(run.evaluation_path, evaluation)
-    run.mark(DONE_MARKER, timing)
+    run.mark(DONE_MARKER, timing, files=(EVALUATION_FILE,))
     return {**summary, "status": "completed"}
 
 
