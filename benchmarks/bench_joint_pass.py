@@ -10,7 +10,7 @@ repetitions of ``--calls`` calls (the minimum is the least disturbed by the shar
   channels-last input, at 8 / 64 / 128 observations;
 * ``joint``: the CNN alone on ``[x, y]`` (``2n`` rows, forward + backward) against two passes
   (``n`` rows forward + backward, plus ``n`` rows without gradient for eq. 7's direction or with
-  it for ``target="clean"``), at n = 64 / 256 / 1024;
+  it for ``gradient="disturbed"``), at n = 64 / 256 / 1024;
 * ``minibatch``: one LavaGap minibatch of 64 of a LRPPO(K_T^u, clean) model with the paper's PPO
   hyperparameters (after one 2048-step ``learn``): upstream's ``evaluate_actions`` + backward
   against the joint pass + K_T + backward, and the uniform kernel's draw;

@@ -3,8 +3,8 @@
 Measures environment steps per second of ``learn()`` for
 
 * MiniGrid-LavaGapS6-v0 (Table 6 / Table 3 hyperparameters, MiniGrid CNN): PPO, LRPPO(K_T^u)
-  with eq. 7's gradient (``target="paper"``, the default) and with the authors' direction
-  (``target="clean"``, what the experiments train with), each also with the joint pass over
+  with eq. 7's gradient (``gradient="clean"``, the default) and with the authors' direction
+  (``gradient="disturbed"``, what the experiments train with), each also with the joint pass over
   ``[x, y]`` switched off ("2 passes", ``joint_pass_max_batch = 0``), SAPPO(kappa=1) and A2C,
   LRA2C(K_T^u), LRA2C(K_D);
 * LunarLanderContinuous (the SAC table's hyperparameters, VecNormalize): SAC, LRSAC(K_T^u);

@@ -1,5 +1,5 @@
-"""Which K_T gradient makes a *network* policy robust: eq. 7 (``target="paper"``) or the
-authors' code (``target="clean"``)?
+"""Which K_T gradient makes a *network* policy robust: eq. 7 (``gradient="clean"``) or the
+authors' code (``gradient="disturbed"``)?
 
 Trains vanilla PPO and LR-PPO with each direction on ``LavaCorridor`` (the learning test's
 settings: 30k steps, 8 envs, one torch thread) for a few seeds, and prints the clean return, the

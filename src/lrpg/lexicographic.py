@@ -2,47 +2,71 @@
 
 Prioritised lexicographic RL (Skalse et al. 2022; the paper's eq. 1) optimises a second
 objective K2 (here: minus a robustness loss K_T or K_D) subject to keeping the first, K1 (the
-reinforcement-learning objective), near its best value:
+return), near its best value:
 
 .. math::
 
     \\hat K(\\theta) = (\\beta_1 + \\lambda\\beta_2) K_1(\\theta) + \\beta_2 K_2(\\theta),\\qquad
-    \\lambda \\leftarrow \\max\\big(0,\\ \\lambda + \\eta(\\hat k_1 - \\epsilon - K_1(\\theta))\\big).
+    \\lambda \\leftarrow \\max\\big(0,\\ \\lambda + \\eta\\, v\\big),\\quad
+    v = \\frac{\\hat k_1 - \\epsilon - K_1(\\theta)}{|\\hat k_1|}.
 
 This module is the bookkeeping of that scheme and nothing else: pure python, no torch, no
-policy. The algorithms (:mod:`lrpg.algorithms`) feed it one K1 estimate per update and read back
-the weights of the two terms of their loss (eq. 8).
+policy. The algorithms (:mod:`lrpg.algorithms`) feed it K1 estimates and read back the weights
+of the two terms of their loss (eq. 8); :func:`lrpg.theory.tabular_lrpg` uses the same multiplier
+rule (:func:`multiplier_step`) with exact values.
 
-Choices (see ``DESIGN.md``):
+What each quantity is, by default (``docs/algorithms.md`` has the measurements behind it):
 
-* ``k1_hat`` is the mean of the last ``window`` K1 estimates (the authors' code; the paper's
-  "estimate of K1(theta')").
-* The tolerance is ``epsilon = tolerance * |k1_hat|``, i.e. the constraint
-  ``K1 >= k1_hat - tolerance * |k1_hat|``. With ``tolerance = 0.01`` this is the paper's
-  "epsilon_t = 0.99 k1_hat" read as the authors' code reads it, and it stays a *relaxation*
-  when ``k1_hat`` is negative.
-* Robustness is switched off for the first ``warmup_fraction`` of the training steps
-  (Appendix C: sparse rewards would otherwise let the robust term win before the task is
-  solved once).
+* **K1** is an estimate of the return of the current policy, fed by the algorithm (the mean
+  episodic return of the recent episodes, ``k1_estimate="return"``). The authors' code used minus
+  the minibatch surrogate loss, which for PPO with normalised advantages sits near 0 whatever
+  the policy is worth; it stays available as ``k1_estimate="surrogate"``.
+* **k1_hat** is the reference level of the first objective (Algorithm 1: "if K1 not
+  converged, k1_hat <- K1"): the best smoothed K1 seen so far, where "smoothed" is the mean of
+  the last ``window`` estimates (``reference="best"``). It follows K1 up while the first
+  objective improves, during the warm-up and after it, and never drifts down with the
+  constrained policy. ``reference="mean"`` is the authors' code (the moving mean, which follows
+  K1 down).
+* **The tolerance** is relative: the constraint is ``K1 >= k1_hat - tolerance * |k1_hat|``
+  (the paper's "epsilon_t = 0.99 k1_hat", read so that it stays a relaxation when ``k1_hat`` is
+  negative).
+* **The violation** is measured in units of the reference, ``v = (threshold - K1) / |k1_hat|``,
+  clipped to ``[-1, 1]`` (``violation_scale="reference"``), so that ``eta`` means the same whatever
+  the return's units: with ``eta = 1`` a sustained 10% shortfall raises lambda by 0.1 per
+  estimate, to O(1) in ten, and a slack constraint lowers it back to 0 the same way.
+  ``violation_scale="none"`` is eq. 1 as printed (the return's own units).
 
-Example (exact arithmetic; the constraint is violated by 0.5 at the second step)::
+:meth:`LexicographicConfig.authors_code` gives the settings of the authors' released code.
 
-    >>> state = LexicographicState(LexicographicConfig(eta=0.1, tolerance=0.0, window=2))
-    >>> state.step(1.0)  # no reference yet: lambda stays 0
+Example (exact arithmetic; relative tolerance 0, the reference is 2, K1 falls to 1.5)::
+
+    >>> state = LexicographicState(LexicographicConfig(eta=0.5, tolerance=0.0, window=1))
+    >>> state.step(2.0)  # no reference yet: lambda stays 0, k1_hat becomes 2
     0.0
-    >>> state.step(0.5)  # k1_hat = 1.0, K1 = 0.5: lambda += 0.1 * 0.5
-    0.05
+    >>> state.step(1.5)  # v = (2 - 1.5) / 2 = 0.25: lambda += 0.5 * 0.25
+    0.125
+    >>> state.k1_hat  # the reference does not follow K1 down
+    2.0
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
-K1Estimate = Literal["surrogate", "return"]
+K1Estimate = Literal["return", "surrogate"]
+Reference = Literal["best", "mean"]
+ViolationScale = Literal["reference", "none"]
 Weighting = Literal["normalised", "paper"]
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "k1_estimate": ("return", "surrogate"),
+    "reference": ("best", "mean"),
+    "violation_scale": ("reference", "none"),
+    "weighting": ("normalised", "paper"),
+}
 
 
 @dataclass
@@ -55,22 +79,38 @@ class LexicographicConfig:
     beta2: float = 1.0
     """Learning-rate weight of the robustness objective, beta_t^2 (Appendix C: 1)."""
 
-    eta: float = 0.001
-    """Step size of the Lagrange multiplier update, eta (Appendix C: 0.001)."""
+    eta: float = 1.0
+    """Step size of the Lagrange multiplier: lambda moves by ``eta * v`` per K1 estimate, ``v``
+    the violation (relative to the reference by default, see ``violation_scale``). The paper's
+    0.001 is in the return's own units, on a surrogate that sits near 0: it never moved lambda
+    (``docs/algorithms.md``)."""
 
     tolerance: float = 0.01
     """Relative tolerance tau: the constraint is K1 >= k1_hat - tau * |k1_hat| (paper: 0.99 k1_hat)."""
 
-    window: int = 25
-    """Number of recent K1 estimates averaged into k1_hat (authors' code: 25)."""
+    window: int = 5
+    """Number of recent K1 estimates averaged into the smoothed K1 that defines ``k1_hat``."""
 
     warmup_fraction: float = 1.0 / 3.0
     """Fraction of the total training steps run without the robust term (Appendix C: 1/3)."""
 
-    k1_estimate: K1Estimate = "surrogate"
-    """What K1 is: ``"surrogate"``, the policy-gradient surrogate objective of each gradient step
-    (minus the policy loss, as in the authors' code), or ``"return"``, the mean episodic return of
-    the recent episodes (SB3's ``ep_info_buffer``), estimated once per rollout."""
+    k1_estimate: K1Estimate = "return"
+    """What K1 is: ``"return"`` (default), the mean undiscounted return of the recent episodes
+    (SB3's ``ep_info_buffer``: the last ``stats_window_size`` episodes), one estimate per update
+    in which new episodes ended; or ``"surrogate"``, the authors' code: minus the policy loss of
+    each applied minibatch step (PPO's clipped surrogate, A2C's ``mean(A log pi)``, SAC's actor
+    loss), which is not a measure of return."""
+
+    reference: Reference = "best"
+    """How ``k1_hat`` follows K1: ``"best"`` (default), the highest mean of ``window``
+    consecutive K1 estimates seen so far (it rises while K1 improves and never falls);
+    ``"mean"``, the authors' code, the mean of the last ``window`` estimates (it falls with K1,
+    so the constraint drifts down with the constrained policy)."""
+
+    violation_scale: ViolationScale = "reference"
+    """``"reference"`` (default): the violation is ``(threshold - K1) / |k1_hat|`` clipped to
+    ``[-1, 1]`` (``|k1_hat| = 0`` counts as 1), a fraction of the reference whatever the
+    return's units. ``"none"``: ``threshold - K1`` as eq. 1 prints it."""
 
     weighting: Weighting = "normalised"
     """How eq. 8's weights enter the loss. ``"paper"``: the actor loss is multiplied by
@@ -105,12 +145,23 @@ class LexicographicConfig:
             raise ValueError(
                 f"warmup_fraction must be a number in [0, 1], got {self.warmup_fraction!r}"
             )
-        if self.k1_estimate not in ("surrogate", "return"):
-            raise ValueError(
-                f"k1_estimate must be 'surrogate' or 'return', got {self.k1_estimate!r}"
-            )
-        if self.weighting not in ("normalised", "paper"):
-            raise ValueError(f"weighting must be 'normalised' or 'paper', got {self.weighting!r}")
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
+                expected = " or ".join(repr(a) for a in allowed)
+                raise ValueError(f"{name} must be {expected}, got {getattr(self, name)!r}")
+
+    @classmethod
+    def authors_code(cls, **overrides: Any) -> LexicographicConfig:
+        """The settings of the authors' released code (DESIGN.md), for comparison runs.
+
+        K1 is minus the minibatch surrogate, ``k1_hat`` the mean of its last 25 values, lambda
+        moves by ``0.002 * (threshold - K1)`` in the surrogate's units. ``overrides`` replace
+        single fields (e.g. ``tolerance``).
+        """
+        base = cls(
+            eta=0.002, window=25, k1_estimate="surrogate", reference="mean", violation_scale="none"
+        )
+        return replace(base, **overrides)
 
     @classmethod
     def from_value(cls, value: LexicographicConfig | dict[str, Any] | None) -> LexicographicConfig:
@@ -132,20 +183,32 @@ class LexicographicConfig:
         )
 
 
+def multiplier_step(lam: float, violation: float, eta: float) -> float:
+    """Eq. 1's projected ascent step on the multiplier: ``max(0, lam + eta * violation)``.
+
+    The one rule shared by the deep algorithms (through :class:`LexicographicState`) and the
+    exact tabular solver (:func:`lrpg.theory.tabular_lrpg`).
+    """
+    return max(0.0, lam + eta * violation)
+
+
 @dataclass
 class LexicographicState:
-    """Mutable PB-LRL state: the multiplier ``lam`` and the recent K1 estimates.
+    """Mutable PB-LRL state: the multiplier ``lam``, the reference ``k1_hat`` and recent K1s.
 
-    Use :meth:`step` once per update of the learner (it is :meth:`update_multiplier` followed by
-    :meth:`observe_k1`); read :meth:`weights` to combine the losses and :meth:`robust_active` for
-    the warm-up. :meth:`state_dict` / :meth:`load_state_dict` round-trip everything but the config.
+    Call :meth:`step` once per K1 estimate (the algorithms do: once per rollout with
+    ``k1_estimate="return"``, once per applied optimiser step with ``"surrogate"``); read
+    :meth:`weights` to combine the losses and :meth:`robust_active` for the warm-up.
+    :meth:`state_dict` / :meth:`load_state_dict` round-trip everything as plain python.
     """
 
     config: LexicographicConfig = field(default_factory=LexicographicConfig)
     lam: float = 0.0
     """The Lagrange multiplier lambda >= 0 (starts at 0, Appendix C)."""
     n_updates: int = 0
-    """Number of multiplier updates performed (steps taken with ``active=True``)."""
+    """Number of multiplier updates performed (steps taken with ``active=True`` and a reference)."""
+    k1_hat: float | None = None
+    """The reference level of K1 (``None`` before the first estimate); see ``config.reference``."""
     history: deque[float] = field(init=False)
     """The last ``config.window`` K1 estimates, oldest first."""
 
@@ -154,44 +217,52 @@ class LexicographicState:
         self.history = deque(maxlen=self.config.window)
 
     @property
-    def k1_hat(self) -> float | None:
-        """Mean of the recent K1 estimates, or ``None`` before the first one."""
-        if not self.history:
-            return None
-        return math.fsum(self.history) / len(self.history)
-
-    @property
     def threshold(self) -> float | None:
         """The constraint's right-hand side ``k1_hat - tolerance * |k1_hat|`` (``None`` without k1_hat)."""
-        k1_hat = self.k1_hat
-        if k1_hat is None:
+        if self.k1_hat is None:
             return None
-        return k1_hat - self.config.tolerance * abs(k1_hat)
+        return self.k1_hat - self.config.tolerance * abs(self.k1_hat)
+
+    def violation(self, k1: float) -> float | None:
+        """How far ``k1`` is below the threshold (negative: slack), scaled as configured.
+
+        ``None`` before there is a reference.
+        """
+        threshold = self.threshold
+        if threshold is None or self.k1_hat is None:
+            return None
+        shortfall = threshold - _finite("k1", k1)
+        if self.config.violation_scale == "none":
+            return shortfall
+        scale = abs(self.k1_hat) if self.k1_hat != 0.0 else 1.0
+        return min(1.0, max(-1.0, shortfall / scale))
 
     def observe_k1(self, k1: float) -> None:
-        """Append one K1 estimate to the window that defines ``k1_hat``."""
+        """Add one K1 estimate to the window and update the reference ``k1_hat`` from it."""
         self.history.append(_finite("k1", k1))
+        smoothed = math.fsum(self.history) / len(self.history)
+        if self.config.reference == "mean" or self.k1_hat is None:
+            self.k1_hat = smoothed
+        else:
+            self.k1_hat = max(self.k1_hat, smoothed)
 
     def update_multiplier(self, k1: float) -> float:
-        """One projected ascent step of eq. 1 on lambda, against the *current* ``k1_hat``.
+        """One step of eq. 1 on lambda against the *current* reference (:func:`multiplier_step`).
 
-        ``lam <- max(0, lam + eta * (threshold - k1))``: lambda grows while K1 is below the
-        tolerated level and shrinks back to 0 once it is above. The reference ``k1_hat`` is the
-        mean of the estimates observed *before* ``k1``; with no reference yet, nothing changes.
-        Returns the new lambda.
+        Lambda grows while K1 is below the tolerated level and shrinks back to 0 once it is
+        above. With no reference yet, nothing changes. Returns the new lambda.
         """
-        k1 = _finite("k1", k1)
-        threshold = self.threshold
-        if threshold is not None:
-            self.lam = max(0.0, self.lam + self.config.eta * (threshold - k1))
+        violation = self.violation(k1)
+        if violation is not None:
+            self.lam = multiplier_step(self.lam, violation, self.config.eta)
             self.n_updates += 1
         return self.lam
 
     def step(self, k1: float, active: bool = True) -> float:
         """Record one K1 estimate; when ``active``, first update lambda against the old ``k1_hat``.
 
-        During the warm-up the learner calls ``step(k1, active=False)``: the window fills so that
-        ``k1_hat`` is ready when robustness starts, and lambda stays where it is (0). Returns lambda.
+        During the warm-up the learner calls ``step(k1, active=False)``: the reference follows
+        K1 and lambda stays where it is (0). Returns lambda.
         """
         if active:
             self.update_multiplier(k1)
@@ -226,16 +297,20 @@ class LexicographicState:
         return num_timesteps > self.config.warmup_fraction * total_timesteps
 
     def state_dict(self) -> dict[str, Any]:
-        """Plain-python snapshot: lambda, the K1 window, the update count and the config."""
+        """Plain-python snapshot: lambda, the reference, the K1 window, the update count, the config."""
         return {
             "lam": self.lam,
+            "k1_hat": self.k1_hat,
             "n_updates": self.n_updates,
             "history": list(self.history),
             "config": asdict(self.config),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore a :meth:`state_dict` snapshot (the config too, when present)."""
+        """Restore a :meth:`state_dict` snapshot (the config too, when present).
+
+        Snapshots written before ``k1_hat`` was stored take it from the window, as then defined.
+        """
         missing = {"lam", "history"} - set(state)
         if missing:
             raise ValueError(
@@ -251,6 +326,10 @@ class LexicographicState:
         self.history = deque(
             (_finite("history", v) for v in state["history"]), maxlen=self.config.window
         )
+        k1_hat = state.get("k1_hat")
+        if k1_hat is None and self.history:
+            k1_hat = math.fsum(self.history) / len(self.history)
+        self.k1_hat = None if k1_hat is None else _finite("k1_hat", k1_hat)
 
 
 def _finite(name: str, value: float) -> float:

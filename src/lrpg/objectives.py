@@ -5,13 +5,17 @@ is used), draw ``y ~ T~(. | x)`` from their kernel (any :class:`lrpg.disturbance
 and return a :class:`RobustLoss` whose ``loss`` is a scalar to *minimise* with the policy's
 optimiser, in the same backward pass as the RL loss (eq. 8).
 
-``K_T`` (eq. 6) is ``1/2 sum_u (pi(x,u) - pi(y,u))^2``, averaged over the batch. Its gradient is
-taken as in eq. 7, through ``pi(x)`` with ``pi(y)`` held constant (``target="paper"``), or in
-the direction of the authors' released code, through ``pi(y)`` with ``pi(x)`` held constant
-(``target="clean"``: the disturbed policy is pulled towards the clean one). For continuous
-actions there are no probabilities; we use half the squared Euclidean distance between the
-*mean actions* (tanh-squashed for SAC and other squashed policies), which is eq. 6 for the
-deterministic part of the policy and has the same fixed points (state-independent means).
+``K_T`` (eq. 6) is ``1/2 sum_u (pi(x,u) - pi(y,u))^2``, averaged over the batch. Both
+objectives take one option, ``gradient``, with one meaning: which side of the comparison of
+``pi(x)`` and ``pi(y)`` carries the gradient; the other side is held constant. For K_T,
+``gradient="clean"`` (default) is eq. 7's direction, through ``pi(x)`` with ``pi(y)`` constant,
+the one Theorem 2 covers; ``gradient="disturbed"`` goes through ``pi(y)`` with ``pi(x)``
+constant (the disturbed policy is pulled towards the clean one), the direction of the authors'
+released code, which the experiments train with and which Theorem 2 does not cover
+(``docs/algorithms.md``). For continuous actions there are no probabilities; we use half the
+squared Euclidean distance between the *mean actions* (tanh-squashed for SAC and other squashed
+policies), which is eq. 6 for the deterministic part of the policy and has the same fixed
+points (state-independent means).
 
 ``K_D`` (Section 6, eq. 3) is ``1/2 D(x)^2`` with the noise disadvantage
 ``D(x) = V(x) - sum_u pi(y,u) Q(x,u)``. Following ``DESIGN.md`` we write ``V(x)`` as
@@ -26,6 +30,7 @@ it makes the actions taken on disturbed observations as valuable at ``x`` as the
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -42,6 +47,9 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
 from torch.nn import functional as F
 
 from lrpg.disturbances.base import Perturbation
+
+#: The deprecated ``KT(target=...)`` words, as the side that carries the gradient.
+_TARGET_TO_GRADIENT = {"paper": "clean", "clean": "disturbed"}
 
 #: ``output_fn(policy, obs) -> tensor (batch, k)``: what K_T compares (probabilities or mean actions).
 OutputFn = Callable[[Any, torch.Tensor], torch.Tensor]
@@ -180,8 +188,12 @@ class KT:
     """The policy-invariance objective K_T of eq. 6 with the pseudo-gradient of eq. 7.
 
     :param kernel: the design kernel T~ (e.g. ``UniformNoise(2.0)``).
-    :param target: ``"paper"`` (eq. 7: gradient through pi(x), pi(y) constant) or ``"clean"``
-        (the authors' code: gradient through pi(y), pi(x) constant).
+    :param gradient: the side that carries the gradient: ``"clean"`` (eq. 7: through pi(x),
+        pi(y) constant; default) or ``"disturbed"`` (the authors' code: through pi(y), pi(x)
+        constant).
+    :param target: deprecated name of the same choice with the opposite words
+        (``target="paper"`` is ``gradient="clean"``, ``target="clean"`` is
+        ``gradient="disturbed"``); kept so that existing code and saved models still load.
 
     >>> import torch as th
     >>> from lrpg.disturbances.base import Perturbation
@@ -196,14 +208,53 @@ class KT:
 
     requires_q: bool = False
 
-    def __init__(self, kernel: Perturbation, target: Literal["paper", "clean"] = "paper") -> None:
-        if target not in ("paper", "clean"):
-            raise ValueError(f"target must be 'paper' or 'clean', got {target!r}")
+    def __init__(
+        self,
+        kernel: Perturbation,
+        gradient: Literal["clean", "disturbed"] | None = None,
+        *,
+        target: Literal["paper", "clean"] | None = None,
+    ) -> None:
+        if target is not None:
+            if target not in _TARGET_TO_GRADIENT:
+                raise ValueError(f"target must be 'paper' or 'clean', got {target!r}")
+            if gradient is not None and gradient != _TARGET_TO_GRADIENT[target]:
+                raise ValueError(
+                    f"KT got gradient={gradient!r} and target={target!r}, which disagree; "
+                    "pass gradient only"
+                )
+            warnings.warn(
+                f"KT(target={target!r}) is deprecated: it is KT(gradient="
+                f"{_TARGET_TO_GRADIENT[target]!r}) (the side that carries the gradient)",
+                FutureWarning,
+                stacklevel=2,
+            )
+            gradient = _TARGET_TO_GRADIENT[target]
+        gradient = "clean" if gradient is None else gradient
+        if gradient not in ("clean", "disturbed"):
+            raise ValueError(f"gradient must be 'clean' or 'disturbed', got {gradient!r}")
         self.kernel = _check_kernel(kernel)
-        self.target = target
+        self.gradient = gradient
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # models saved before the rename pickled ``target``; translate it
+        if "target" in state and "gradient" not in state:
+            state = dict(state)
+            state["gradient"] = _TARGET_TO_GRADIENT[state.pop("target")]
+        self.__dict__.update(state)
 
     def __repr__(self) -> str:
-        return f"KT(kernel={self.kernel!r}, target={self.target!r})"
+        return f"KT(kernel={self.kernel!r}, gradient={self.gradient!r})"
+
+    @property
+    def grad_clean(self) -> bool:
+        """Whether ``pi(x)`` needs its graph (the gradient goes through the clean side)."""
+        return self.gradient == "clean"
+
+    @property
+    def grad_disturbed(self) -> bool:
+        """Whether ``pi(y)`` needs its graph (the gradient goes through the disturbed side)."""
+        return self.gradient == "disturbed"
 
     @staticmethod
     def distance(out_x: torch.Tensor, out_y: torch.Tensor) -> torch.Tensor:
@@ -211,11 +262,11 @@ class KT:
         return 0.5 * (out_x - out_y).pow(2).sum(dim=-1)
 
     def loss_from_outputs(self, out_x: torch.Tensor, out_y: torch.Tensor) -> RobustLoss:
-        """K_T from the outputs at ``x`` and ``y``, with the gradient path chosen by ``target``.
+        """K_T from the outputs at ``x`` and ``y``, with the gradient path chosen by ``gradient``.
 
         This is the hook for policies whose outputs are computed elsewhere (e.g. SAC's actor).
         """
-        if self.target == "paper":
+        if self.gradient == "clean":
             per_sample = self.distance(out_x, out_y.detach())
         else:
             per_sample = self.distance(out_x.detach(), out_y)
@@ -237,7 +288,7 @@ class KT:
         """K_T on a batch: ``mean_x 1/2 sum_u (pi(x,u) - pi(y,u))^2`` with ``y = kernel(x)``.
 
         Only the side that carries the gradient is evaluated with autograd (``pi(x)`` for
-        ``"paper"``, ``pi(y)`` for ``"clean"``); the other is a constant.
+        ``gradient="clean"``, ``pi(y)`` for ``"disturbed"``); the other is a constant.
 
         :param policy: the SB3 policy (or SAC actor) whose outputs are compared.
         :param obs: observations ``x`` of shape ``(batch, *obs_shape)``.
@@ -249,10 +300,10 @@ class KT:
         output_fn = output_fn or policy_output
         y = disturb(self.kernel, obs, policy, generator)
         if clean_output is None:
-            out_x = _outputs(output_fn, policy, obs, grad=self.target == "paper")
+            out_x = _outputs(output_fn, policy, obs, grad=self.grad_clean)
         else:
             out_x = _check_clean(clean_output, obs, "clean_output")
-        out_y = _outputs(output_fn, policy, y, grad=self.target == "clean")
+        out_y = _outputs(output_fn, policy, y, grad=self.grad_disturbed)
         return self.loss_from_outputs(out_x, out_y)
 
 
@@ -263,8 +314,8 @@ class KD:
     for why the gradient flows through ``pi(y)`` by default. Discrete actions only.
 
     :param kernel: the design kernel T~.
-    :param gradient: which policy output carries the gradient: ``"disturbed"`` (pi(y), default),
-        ``"clean"`` (pi(x)) or ``"both"``.
+    :param gradient: the side that carries the gradient, as for :class:`KT`: ``"disturbed"``
+        (pi(y), default), ``"clean"`` (pi(x)) or ``"both"``.
     """
 
     requires_q: bool = True
@@ -279,6 +330,16 @@ class KD:
 
     def __repr__(self) -> str:
         return f"KD(kernel={self.kernel!r}, gradient={self.gradient!r})"
+
+    @property
+    def grad_clean(self) -> bool:
+        """Whether ``pi(x)`` needs its graph (``gradient`` is ``"clean"`` or ``"both"``)."""
+        return self.gradient != "disturbed"
+
+    @property
+    def grad_disturbed(self) -> bool:
+        """Whether ``pi(y)`` needs its graph (``gradient`` is ``"disturbed"`` or ``"both"``)."""
+        return self.gradient != "clean"
 
     @staticmethod
     def check_action_space(action_space: spaces.Space) -> None:
@@ -331,10 +392,10 @@ class KD:
         """
         y = disturb(self.kernel, obs, policy, generator)
         if clean_probs is None:
-            probs_x = _outputs(policy_output, policy, obs, grad=self.gradient != "disturbed")
+            probs_x = _outputs(policy_output, policy, obs, grad=self.grad_clean)
         else:
             probs_x = _check_clean(clean_probs, obs, "clean_probs")
-        probs_y = _outputs(policy_output, policy, y, grad=self.gradient != "clean")
+        probs_y = _outputs(policy_output, policy, y, grad=self.grad_disturbed)
         return self.loss_from_outputs(probs_x, probs_y, q_values)
 
 

@@ -143,7 +143,7 @@ def test_lr_a2c_kt_is_robust_on_lava_corridor(vanilla_returns: tuple[float, floa
     least 0.12 higher. Measured (seeds 0 / 1, 40k steps): A2C 0.66 / 0.63, LR-A2C 0.88 / 0.86."""
     clean_v, noisy_v = vanilla_returns
     robust = LRA2C(
-        "MlpPolicy", lava_env(8), robustness=KT(UniformNoise(0.5), target="clean"), **A2C_KW
+        "MlpPolicy", lava_env(8), robustness=KT(UniformNoise(0.5), gradient="disturbed"), **A2C_KW
     )
     clean_r, noisy_r = noisy_return(robust.learn(LEARNING_STEPS))
     assert clean_v == pytest.approx(1.0)

@@ -166,21 +166,22 @@ def test_policies_that_differ_from_upstream_take_two_passes() -> None:
 
 
 class JointPassSpy:
-    """Counts ``_evaluate_actions`` calls that took the joint pass and those that did not."""
+    """Counts ``lrpg_evaluate`` calls that took the joint pass (which alone returns the critic's
+    latent) and those that did not."""
 
     def __init__(self, model: Any) -> None:
         self.joint = self.upstream = 0
-        original = model._evaluate_actions
+        original = model.lrpg_evaluate
 
         def spy(rollout_data: Any, actions: th.Tensor) -> Any:
             out = original(rollout_data, actions)
-            if model._lrpg_joint is not None:
+            if out.latent_vf is not None:
                 self.joint += 1
             else:
                 self.upstream += 1
             return out
 
-        model._evaluate_actions = spy
+        model.lrpg_evaluate = spy
 
 
 def test_lr_ppo_takes_the_joint_pass_after_the_warm_up_only() -> None:
@@ -217,9 +218,9 @@ def test_minibatches_above_the_limit_take_two_passes(limit: int) -> None:
     ("algo", "robustness"),
     [
         (LRPPO, KT(UniformNoise(0.5))),
-        (LRPPO, KT(UniformNoise(0.5), target="clean")),
+        (LRPPO, KT(UniformNoise(0.5), gradient="disturbed")),
         (LRPPO, KD(UniformNoise(0.5))),
-        (LRA2C, KT(UniformNoise(0.5), target="clean")),
+        (LRA2C, KT(UniformNoise(0.5), gradient="disturbed")),
     ],
     ids=["ppo-kt-paper", "ppo-kt-clean", "ppo-kd", "a2c-kt-clean"],
 )
@@ -253,4 +254,4 @@ def test_joint_pass_is_not_used_by_upstream_ppo_or_without_robustness() -> None:
     spy = JointPassSpy(model)
     model.learn(64)
     assert spy.joint == 0 and spy.upstream == 2 * 2
-    assert not hasattr(PPO, "_evaluate_actions")
+    assert not hasattr(PPO, "lrpg_evaluate")

@@ -48,8 +48,9 @@ def test_warmup_is_bit_for_bit_then_the_robust_term_changes_the_update() -> None
     # snapshot i is taken after i updates (snapshot 0: initial parameters)
     assert equal == [True] * 6 + [False] * 4
     state = model.lexicographic_state
-    assert state.n_updates == 5 * 2 * 2  # 5 robust updates x 2 epochs x 2 minibatches
-    assert len(state.history) == 25  # the window filled during the warm-up too
+    # K1 is the recent return: one multiplier step per robust update (episodes end in each)
+    assert state.n_updates == 5
+    assert len(state.history) == 5  # the window filled during the warm-up too
     logs = model.logger.name_to_value
     assert logs["train/robust_weight"] == pytest.approx(1.0 / (2.0 + state.lam), rel=1e-3)
     assert logs["train/robust_loss"] > 0.0 and logs["train/lambda"] == state.lam >= 0.0
@@ -60,7 +61,7 @@ def test_paper_weighting_and_return_estimate() -> None:
     model = LRPPO(
         "MlpPolicy",
         lava_env(),
-        robustness=KT(UniformNoise(0.5), target="clean"),
+        robustness=KT(UniformNoise(0.5), gradient="disturbed"),
         lexicographic=LexicographicConfig(
             warmup_fraction=0.0, weighting="paper", k1_estimate="return", eta=0.5
         ),
@@ -77,7 +78,7 @@ def test_save_load_predict_same_actions(tmp_path) -> None:  # noqa: ANN001
     model = LRPPO(
         "MlpPolicy",
         lava_env(),
-        robustness=KT(UniformNoise(0.5), target="clean"),
+        robustness=KT(UniformNoise(0.5), gradient="disturbed"),
         lexicographic={"warmup_fraction": 0.0, "window": 7},
         **SMALL,
     ).learn(256)
@@ -92,11 +93,11 @@ def test_save_load_predict_same_actions(tmp_path) -> None:  # noqa: ANN001
     assert_same_params(model, loaded)
     assert loaded.lexicographic_state.state_dict() == model.lexicographic_state.state_dict()
     assert loaded.lexicographic.window == 7
-    assert isinstance(loaded.robustness, KT) and loaded.robustness.target == "clean"
+    assert isinstance(loaded.robustness, KT) and loaded.robustness.gradient == "disturbed"
     assert loaded.robustness.kernel.bound == 0.5
     n = loaded.lexicographic_state.n_updates
     loaded.learn(64, reset_num_timesteps=False)  # training continues from the saved state
-    assert loaded.lexicographic_state.n_updates == n + 2 * 2
+    assert loaded.lexicographic_state.n_updates == n + 1  # one step per rollout of 64 steps
 
 
 def test_vecnormalize_callbacks_progress_bar_policy_kwargs(tmp_path) -> None:  # noqa: ANN001
@@ -169,7 +170,7 @@ def test_lr_ppo_is_robust_on_lava_corridor() -> None:
     )
     vanilla = PPO("MlpPolicy", lava_env(8), **kw).learn(30_000)
     robust = LRPPO(
-        "MlpPolicy", lava_env(8), robustness=KT(UniformNoise(0.5), target="clean"), **kw
+        "MlpPolicy", lava_env(8), robustness=KT(UniformNoise(0.5), gradient="disturbed"), **kw
     ).learn(30_000)
     clean_v, noisy_v = noisy_and_clean_returns(vanilla)
     clean_r, noisy_r = noisy_and_clean_returns(robust)
@@ -178,14 +179,39 @@ def test_lr_ppo_is_robust_on_lava_corridor() -> None:
     assert noisy_r >= noisy_v + 0.15, (noisy_v, noisy_r)
 
 
-def test_clean_output_is_read_from_the_minibatch_forward_pass() -> None:
-    model = LRPPO("MlpPolicy", lava_env(), robustness=KT(UniformNoise(0.5)), **SMALL)
+def test_surrogate_k1_steps_once_per_minibatch_after_the_warm_up() -> None:
+    model = LRPPO(
+        "MlpPolicy",
+        lava_env(),
+        robustness=KT(UniformNoise(0.5)),
+        lexicographic=LexicographicConfig.authors_code(warmup_fraction=0.5),
+        **SMALL,
+    ).learn(640)
+    state = model.lexicographic_state
+    assert state.n_updates == 5 * 2 * 2  # 5 robust updates x 2 epochs x 2 minibatches
+    assert len(state.history) == 25  # the window filled during the warm-up too
+
+
+def test_evaluation_carries_pi_x_from_the_minibatch_pass_and_pi_y() -> None:
+    from stable_baselines3.common.type_aliases import RolloutBufferSamples
+
+    model = LRPPO(
+        "MlpPolicy",
+        lava_env(),
+        robustness=KT(UniformNoise(0.5)),
+        lexicographic={"warmup_fraction": 0.0},
+        **SMALL,
+    )
+    model.joint_pass_max_batch = 0  # the two-pass path
+    model._total_timesteps, model.num_timesteps = 10, 5  # past the (empty) warm-up
     obs = th.eye(9)[:5]
-    model.policy.evaluate_actions(obs, th.zeros(5, dtype=th.long))
-    out = model._clean_output(obs)
-    assert out is not None and out.requires_grad
-    assert th.allclose(out, model.policy.get_distribution(obs).distribution.probs)
-    assert model._clean_output(th.eye(9)) is None  # not this batch's distribution
+    zeros = th.zeros(5)
+    batch = RolloutBufferSamples(obs, zeros, zeros, zeros, zeros, zeros)
+    evaluation = model.lrpg_evaluate(batch, th.zeros(5, dtype=th.long))
+    assert evaluation.out_x is not None and evaluation.out_x.requires_grad  # eq. 7: through pi(x)
+    assert th.allclose(evaluation.out_x, model.policy.get_distribution(obs).distribution.probs)
+    assert evaluation.out_y is not None and not evaluation.out_y.requires_grad
+    assert not th.allclose(evaluation.out_y, evaluation.out_x)  # pi at the disturbed obs
 
 
 def test_attack_as_design_kernel_receives_the_policy() -> None:
@@ -201,7 +227,7 @@ def test_attack_as_design_kernel_receives_the_policy() -> None:
     model = LRPPO(
         "MlpPolicy",
         lava_env(),
-        robustness=KT(SpyAttack(0.5), target="clean"),
+        robustness=KT(SpyAttack(0.5), gradient="disturbed"),
         lexicographic={"warmup_fraction": 0.0},
         **SMALL,
     ).learn(128)

@@ -82,8 +82,9 @@ def test_robust_term_with_warmup_one_is_sac_bit_for_bit() -> None:
         **SMALL,
     ).learn(200)
     assert_same_params(upstream, ours)
-    # the K1 window filled during the warm-up; lambda never moved
-    assert len(ours.lexicographic_state.history) == 25
+    # the reference followed K1 during the warm-up (one Pendulum episode of 200 steps ended);
+    # lambda never moved
+    assert len(ours.lexicographic_state.history) == 1
     assert ours.lexicographic_state.n_updates == 0
     assert ours.lexicographic_state.lam == 0.0
 
@@ -118,7 +119,7 @@ def test_surrogate_k1_is_minus_the_actor_loss_once_per_gradient_step() -> None:
         "MlpPolicy",
         "Pendulum-v1",
         robustness=KT(UniformNoise(0.5)),
-        lexicographic=LexicographicConfig(warmup_fraction=0.0, window=1000),
+        lexicographic=LexicographicConfig.authors_code(warmup_fraction=0.0, window=1000),
         **SMALL,
     ).learn(120)
     state = model.lexicographic_state
@@ -161,7 +162,7 @@ def test_save_load_predict_and_lexicographic_state(tmp_path) -> None:
     model = LRSAC(
         "MlpPolicy",
         "Pendulum-v1",
-        robustness=KT(UniformNoise(0.5), target="clean"),
+        robustness=KT(UniformNoise(0.5), gradient="disturbed"),
         lexicographic=LexicographicConfig(warmup_fraction=0.0, eta=0.5, tolerance=0.3),
         **SMALL,
     ).learn(150)
@@ -178,7 +179,7 @@ def test_save_load_predict_and_lexicographic_state(tmp_path) -> None:
     assert loaded.lexicographic_state.state_dict() == model.lexicographic_state.state_dict()
     assert loaded.lexicographic == model.lexicographic
     assert isinstance(loaded.robustness, KT)
-    assert loaded.robustness.target == "clean" and loaded.robustness.kernel.bound == 0.5
+    assert loaded.robustness.gradient == "disturbed" and loaded.robustness.kernel.bound == 0.5
     # the noise generator is not saved: it is rebuilt from the seed
     fresh = th.Generator().manual_seed(SMALL["seed"])
     assert th.equal(th.rand(5, generator=loaded._lrpg_generator), th.rand(5, generator=fresh))
@@ -218,12 +219,12 @@ def test_rejects_kd_and_unknown_settings() -> None:
         LRSAC("MlpPolicy", "Pendulum-v1", lexicographic={"beta": 2}, **SMALL)
 
 
-@pytest.mark.parametrize("target", ["paper", "clean"])
-def test_robust_loss_reusing_mu_x_matches_the_objective(target: str) -> None:
+@pytest.mark.parametrize("gradient", ["clean", "disturbed"])
+def test_robust_loss_reusing_mu_x_matches_the_objective(gradient: str) -> None:
     """LR-SAC computes K_T from the mu(x) of SAC's own loss; value and gradient must be those of
     ``KT.loss`` on the actor (one forward pass on [x, y])."""
     model = LRSAC(
-        "MlpPolicy", "Pendulum-v1", robustness=KT(UniformNoise(0.5), target=target), **SMALL
+        "MlpPolicy", "Pendulum-v1", robustness=KT(UniformNoise(0.5), gradient=gradient), **SMALL
     )
     obs = th.as_tensor(np.random.default_rng(1).normal(size=(64, 3)).astype(np.float32))
     params = list(model.actor.parameters())

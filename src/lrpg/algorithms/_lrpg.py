@@ -1,15 +1,25 @@
-"""What LR-A2C and LR-PPO share: the lexicographic state, the warm-up, the Q head, logging, saving.
+"""What LR-A2C, LR-PPO and LR-SAC share: the LRPG step, the warm-up, the Q head, logging, saving.
 
-The algorithm classes copy SB3's ``train()`` and add one marked block after the upstream loss::
+The on-policy classes copy SB3's ``train()`` and change three marked lines, as sb3-contrib
+marks its changes::
 
-    extra = self._extra_loss(rollout_data, actions, policy_loss)
-    if extra is not None:
-        loss = extra.k1_weight * (policy_loss + self.ent_coef * entropy_loss) + self.vf_coef * value_loss + extra.term
+    # --- LRPG --- the policy at x (upstream's evaluate_actions) and, once robustness is on, at y
+    evaluation = self.lrpg_evaluate(rollout_data, actions)
+    values, log_prob, entropy = evaluation.values, evaluation.log_prob, evaluation.entropy
+    ...
+    # --- LRPG --- eq. 8 (upstream's loss exactly when robustness is off or in the warm-up)
+    loss = self.lrpg_loss(rollout_data, actions, evaluation, policy_loss, entropy_loss, value_loss)
+    ...
+    self.policy.optimizer.step()
+    # --- LRPG --- eq. 1 moves only with an optimiser step that was applied
+    self.lrpg_step_applied(policy_loss)
 
-:class:`LexicographicMixin` provides ``_extra_loss``. It returns ``None`` whenever the loss must
-be upstream's (no robustness; during the warm-up unless a Q head is being fitted), so the
-parameters are then bit-for-bit those of the SB3 class. Subclasses replace ``_extra_loss`` to
-add another term (SA-PPO's KL regulariser does).
+plus :meth:`LexicographicMixin.lrpg_begin_update` at the start of ``train()`` and
+:meth:`LexicographicMixin.lrpg_record_logs` at its end. The LRPG step reads top to bottom in
+:meth:`LexicographicMixin.lrpg_terms`: K1 -> lambda -> weights -> the two losses. Whenever the
+loss must be upstream's (no robustness; the warm-up unless a Q head is being fitted), the
+parameters are bit-for-bit those of the SB3 class. Subclasses replace :meth:`lrpg_terms` to add
+another term (SA-PPO's KL regulariser does).
 """
 
 from __future__ import annotations
@@ -21,29 +31,24 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
-from stable_baselines3.common.utils import safe_mean
 from torch import nn
 from torch.nn import functional as F
 
-from lrpg.algorithms._joint import (
-    JointEvaluation,
-    evaluate_actions_jointly,
-    supports_joint_evaluation,
-)
+from lrpg.algorithms._joint import evaluate_actions_jointly, supports_joint_evaluation
 from lrpg.lexicographic import LexicographicConfig, LexicographicState
-from lrpg.objectives import KD, KT, distribution_output, disturb
+from lrpg.objectives import KD, KT, distribution_output, disturb, policy_output
 
 #: Data attributes that are rebuilt by ``_setup_model`` and never written to the ``.zip``.
 LRPG_EXCLUDED_SAVE_PARAMS = [
     "_lrpg_generator",
     "_lrpg_logs",
-    "_lrpg_joint",
     "_lrpg_joint_supported",
+    "_lrpg_last_episode",
 ]
 
 
 class ExtraLoss(NamedTuple):
-    """What ``_extra_loss`` adds to one minibatch's loss (eq. 8).
+    """What :meth:`LexicographicMixin.lrpg_terms` adds to one minibatch's loss (eq. 8).
 
     The combined loss is ``k1_weight * (policy_loss + ent_coef * entropy_loss) +
     vf_coef * value_loss + term``: ``k1_weight`` is eq. 8's ``beta1 + lambda * beta2`` (or 1 with
@@ -55,12 +60,28 @@ class ExtraLoss(NamedTuple):
     k1_weight: float = 1.0
 
 
-class LexicographicMixin:
-    """Shared LRPG machinery for SB3 on-policy algorithms (mixed in before ``PPO`` / ``A2C``).
+class PolicyEvaluation(NamedTuple):
+    """The policy on one minibatch: upstream's three outputs, and what the robust term compares.
 
-    Attributes saved with the model: ``robustness`` (the objective and its kernel, pickled),
-    ``lexicographic`` (the :class:`LexicographicConfig`) and ``lexicographic_state`` (lambda and
-    the K1 window). Rebuilt on load: the noise generator (re-seeded from ``seed``).
+    ``out_x`` / ``out_y`` (probabilities, or mean actions for continuous actions) are set once
+    the robust term is on, each with its graph when it carries the gradient; ``latent_vf`` when
+    the joint pass computed the critic's latent (K_D's Q head reads it).
+    """
+
+    values: th.Tensor
+    log_prob: th.Tensor
+    entropy: th.Tensor | None
+    out_x: th.Tensor | None = None
+    out_y: th.Tensor | None = None
+    latent_vf: th.Tensor | None = None
+
+
+class LexicographicMixin:
+    """Shared LRPG machinery for SB3 algorithms (mixed in before ``PPO`` / ``A2C`` / ``SAC``).
+
+    Attributes saved with the model: ``robustness`` (the objective and its kernel),
+    ``lexicographic`` (the :class:`LexicographicConfig`) and ``lexicographic_state`` (lambda, the
+    reference and the K1 window). Rebuilt on load: the noise generator (re-seeded from ``seed``).
     """
 
     robustness: KT | KD | None
@@ -82,6 +103,7 @@ class LexicographicMixin:
     seed: int | None
     num_timesteps: int
     _total_timesteps: int
+    ent_coef: Any
     vf_coef: float
     logger: Any
     ep_info_buffer: Any
@@ -109,11 +131,11 @@ class LexicographicMixin:
             generator.manual_seed(int(self.seed))
         self._lrpg_generator = generator
         self._lrpg_logs = {}
+        self._lrpg_last_episode: Any = None
         if isinstance(self.robustness, KD):
             KD.check_action_space(self.action_space)
             if not hasattr(self.policy, "q_net"):
                 add_q_head(self.policy, int(self.action_space.n), self.lr_schedule(1))
-        self._lrpg_joint: JointEvaluation | None = None
         self._lrpg_joint_supported = supports_joint_evaluation(self.policy)
 
     def _excluded_save_params(self) -> list[str]:
@@ -125,92 +147,139 @@ class LexicographicMixin:
         total = getattr(self, "_total_timesteps", 0)
         return self.lexicographic_state.robust_active(self.num_timesteps, total)
 
-    def _log(self, key: str, value: float | th.Tensor) -> None:
-        """Keep ``value`` for this ``train()``'s mean; a tensor stays a tensor until recording.
+    # ------------------------------------------------------------------ K1 and lambda (eq. 1)
 
-        Tensors (e.g. the robust loss of each minibatch, detached) are read back in one
-        operation by :meth:`_lrpg_record_logs`, not one host read per minibatch.
+    def recent_return(self) -> float | None:
+        """K1 by default: the mean return of the recent episodes, if one ended since last asked.
+
+        The episodes are SB3's ``ep_info_buffer`` (the last ``stats_window_size``, 100 by
+        default, as ``rollout/ep_rew_mean`` shows them; it needs the ``Monitor`` wrapper that
+        ``make_vec_env`` adds). ``None`` when no episode has ended since the previous estimate,
+        so that one estimate is never counted twice.
         """
-        if isinstance(value, th.Tensor):
-            self._lrpg_logs.setdefault(key, []).append(value.detach())
-        else:
-            self._lrpg_logs.setdefault(key, []).append(float(value))
+        buffer = self.ep_info_buffer
+        if not buffer or buffer[-1] is self._lrpg_last_episode:
+            return None
+        self._lrpg_last_episode = buffer[-1]
+        return float(np.mean([info["r"] for info in buffer]))
 
-    def _lrpg_begin_train(self) -> None:
-        """Start of ``train()``: clear the logs; with ``k1_estimate="return"``, one step of eq. 1."""
+    def lrpg_begin_update(self) -> None:
+        """Start of ``train()``: clear the logs; with ``k1_estimate="return"``, eq. 1's step.
+
+        K1 is the recent return (:meth:`recent_return`); lambda moves against the reference
+        ``k1_hat`` (during the warm-up only the reference follows K1). This is one step per
+        rollout for PPO and A2C (each ``train()`` applies at least one optimiser step: PPO's first
+        minibatch has KL 0 and is never stopped by ``target_kl``), one per finished episode for SAC.
+        """
         self._lrpg_logs = {}
         if self.robustness is None or self.lexicographic.k1_estimate != "return":
             return
-        returns = [info["r"] for info in self.ep_info_buffer] if self.ep_info_buffer else []
-        if returns:
-            k1 = float(safe_mean(returns))
+        k1 = self.recent_return()
+        if k1 is not None:
             self.lexicographic_state.step(k1, active=self.robust_active)
             self._log("k1", k1)
 
-    def _evaluate_actions(
-        self, rollout_data: RolloutBufferSamples, actions: th.Tensor
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor | None]:
-        """Upstream's ``policy.evaluate_actions`` on the minibatch, or one pass over ``[x, y]``.
+    def lrpg_step_applied(self, policy_loss: th.Tensor) -> None:
+        """After an optimiser step that was applied: with ``k1_estimate="surrogate"``, eq. 1's step.
 
-        Once the robust term is on, ``y = kernel(x)`` is drawn here and, for minibatches of at
-        most :attr:`joint_pass_max_batch` rows and policies that keep upstream's forward pass,
-        the policy is evaluated on ``x`` and ``y`` together; :meth:`_extra_loss` then takes
-        ``pi(x)`` and ``pi(y)`` from that pass. Otherwise (no robustness, the warm-up, larger
-        batches, custom policies) this is exactly upstream's call.
+        K1 is minus that step's policy loss (the authors' code). Minibatches that ``target_kl``
+        stops before their optimiser step never reach this call, so lambda and the reference
+        move once per applied step.
         """
-        self._lrpg_joint = None
+        if self.robustness is None or self.lexicographic.k1_estimate != "surrogate":
+            return
+        k1 = -float(policy_loss.item())
+        self.lexicographic_state.step(k1, active=self.robust_active)
+        self._log("k1", k1)
+
+    # ------------------------------------------------------------------ the policy at x and y
+
+    def lrpg_evaluate(
+        self, rollout_data: RolloutBufferSamples, actions: th.Tensor
+    ) -> PolicyEvaluation:
+        """Upstream's ``policy.evaluate_actions`` on the minibatch and, once robustness is on, the
+        outputs that the robust term compares at ``x`` and at ``y = kernel(x)``.
+
+        Minibatches of at most :attr:`joint_pass_max_batch` rows, with policies that keep
+        upstream's forward pass, take one pass over ``[x, y]``; otherwise upstream's call is made
+        as is and ``pi(x)`` is read from the distribution it built (the same graph), ``pi(y)``
+        computed by a second pass (with its graph only when it carries the gradient). Without
+        robustness or during the warm-up this is exactly upstream's call.
+        """
         obs = rollout_data.observations
+        if self.robustness is None or not self.robust_active:
+            return PolicyEvaluation(*self.policy.evaluate_actions(obs, actions))
+        disturbed = disturb(self.robustness.kernel, obs, self.policy, self._lrpg_generator)
         if self._joint_pass_applies(obs):
-            assert self.robustness is not None
-            disturbed = disturb(self.robustness.kernel, obs, self.policy, self._lrpg_generator)
             joint = evaluate_actions_jointly(self.policy, obs, disturbed, actions)
-            self._lrpg_joint = joint
-            return joint.values, joint.log_prob, joint.entropy
-        return self.policy.evaluate_actions(obs, actions)
+            return PolicyEvaluation(
+                joint.values,
+                joint.log_prob,
+                joint.entropy,
+                joint.out_x,
+                joint.out_y,
+                joint.latent_vf,
+            )
+        values, log_prob, entropy = self.policy.evaluate_actions(obs, actions)
+        out_x = _minibatch_output(self.policy, obs)
+        with th.set_grad_enabled(self.robustness.grad_disturbed):
+            out_y = policy_output(self.policy, disturbed)
+        return PolicyEvaluation(values, log_prob, entropy, out_x, out_y)
 
     def _joint_pass_applies(self, obs: Any) -> bool:
         return (
-            self.robustness is not None
-            and self._lrpg_joint_supported
+            self._lrpg_joint_supported
             and isinstance(obs, th.Tensor)
             and obs.shape[0] <= self.joint_pass_max_batch
-            and self.robust_active
         )
 
-    def _extra_loss(
-        self, rollout_data: RolloutBufferSamples, actions: th.Tensor, policy_loss: th.Tensor
+    # ------------------------------------------------------------------ the loss (eq. 8)
+
+    def lrpg_loss(
+        self,
+        rollout_data: RolloutBufferSamples,
+        actions: th.Tensor,
+        evaluation: PolicyEvaluation,
+        policy_loss: th.Tensor,
+        entropy_loss: th.Tensor,
+        value_loss: th.Tensor,
+    ) -> th.Tensor:
+        """One minibatch's loss: upstream's, or eq. 8's combination with :meth:`lrpg_terms`."""
+        extra = self.lrpg_terms(rollout_data, actions, evaluation)
+        if extra is None:  # the same expression as upstream's, so bit-for-bit
+            return policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        return (
+            extra.k1_weight * (policy_loss + self.ent_coef * entropy_loss)
+            + self.vf_coef * value_loss
+            + extra.term
+        )
+
+    def lrpg_terms(
+        self, rollout_data: RolloutBufferSamples, actions: th.Tensor, evaluation: PolicyEvaluation
     ) -> ExtraLoss | None:
-        """The LRPG part of one minibatch's loss, or ``None`` to keep upstream's loss exactly.
+        """The LRPG step on one minibatch: K1 -> lambda -> weights -> the two losses.
 
-        With ``k1_estimate="surrogate"`` the K1 estimate is ``-policy_loss`` of this minibatch;
-        the weights use lambda *before* this step's update (eqs. 1 and 8 update theta and lambda
-        simultaneously). During the warm-up lambda is frozen and only ``k1_hat``'s window fills.
-        With K_D the Q head is regressed on the same returns as V (``vf_coef * MSE``) from the
-        start, so that it is trained when the robust term switches on.
+        1. K1 and lambda have moved already (:meth:`lrpg_begin_update` once per rollout, or
+           :meth:`lrpg_step_applied` after each applied step for the surrogate), so the weights
+           below use lambda *before* this step's update (eqs. 1 and 8 are simultaneous).
+        2. The weights ``(w_k1, w_robust)`` of eq. 8 come from lambda.
+        3. With K_D the Q head is regressed on the same returns as V (``vf_coef * MSE``) from the
+           start, so that it is trained when the robust term switches on.
+        4. The robust loss compares ``pi(x)`` and ``pi(y)`` from ``evaluation``.
 
-        :param rollout_data: the minibatch.
-        :param actions: the minibatch actions as used by ``evaluate_actions`` (long for Discrete).
-        :param policy_loss: upstream's policy loss on the minibatch (its value is K1's surrogate).
+        Returns ``None`` (upstream's loss) without robustness, and during the warm-up unless a
+        Q head is being fitted.
         """
         if self.robustness is None:
             return None
-        active = self.robust_active
-        joint, self._lrpg_joint = self._lrpg_joint, None  # set by _evaluate_actions, used once
-        clean_output = (
-            self._clean_output(rollout_data.observations) if active and joint is None else None
-        )
-        state = self.lexicographic_state
-        k1_weight, robust_weight = state.weights()
-        if self.lexicographic.k1_estimate == "surrogate":
-            k1 = -policy_loss.item()
-            state.step(k1, active=active)
-            self._log("k1", k1)
+        active = evaluation.out_x is not None
+        k1_weight, robust_weight = self.lexicographic_state.weights()
 
         terms: list[th.Tensor] = []
         q_values = None
         if isinstance(self.robustness, KD):
-            if joint is not None:  # Q(x, .) from the joint pass's critic latent
-                q_values = self.policy.q_net(joint.latent_vf)
+            if evaluation.latent_vf is not None:  # Q(x, .) from the joint pass's critic latent
+                q_values = self.policy.q_net(evaluation.latent_vf)
             else:
                 q_values = q_head_values(self.policy, rollout_data.observations)
             q_taken = q_values.gather(1, actions.long().reshape(-1, 1)).flatten()
@@ -222,28 +291,12 @@ class LexicographicMixin:
             self._log("robust_weight", 0.0)
             return ExtraLoss(term=terms[0]) if terms else None
 
-        if joint is not None:
-            if isinstance(self.robustness, KD):
-                assert q_values is not None
-                robust = self.robustness.loss_from_outputs(joint.out_x, joint.out_y, q_values)
-            else:
-                robust = self.robustness.loss_from_outputs(joint.out_x, joint.out_y)
-        elif isinstance(self.robustness, KD):
+        assert evaluation.out_y is not None
+        if isinstance(self.robustness, KD):
             assert q_values is not None
-            robust = self.robustness.loss(
-                self.policy,
-                rollout_data.observations,
-                q_values.detach(),
-                generator=self._lrpg_generator,
-                clean_probs=clean_output,
-            )
+            robust = self.robustness.loss_from_outputs(evaluation.out_x, evaluation.out_y, q_values)
         else:
-            robust = self.robustness.loss(
-                self.policy,
-                rollout_data.observations,
-                generator=self._lrpg_generator,
-                clean_output=clean_output,
-            )
+            robust = self.robustness.loss_from_outputs(evaluation.out_x, evaluation.out_y)
         terms.append(robust_weight * robust.loss)
         self._log("robust_loss", robust.loss)
         self._log("robust_weight", robust_weight)
@@ -251,24 +304,20 @@ class LexicographicMixin:
             term=th.stack(terms).sum() if len(terms) > 1 else terms[0], k1_weight=k1_weight
         )
 
-    def _clean_output(self, obs: th.Tensor) -> th.Tensor | None:
-        """``pi(x)`` (or the mean actions) of the minibatch, from upstream's own forward pass.
+    # ------------------------------------------------------------------ logging
 
-        SB3's actor-critic policies keep the distribution of their last forward pass in
-        ``policy.action_dist``; right after ``evaluate_actions`` it is the minibatch's, with its
-        graph, so K_T and K_D need not evaluate ``pi(x)`` again (this halves their extra cost for
-        ``target="paper"``). ``None`` when that distribution is not the minibatch's (then the
-        objective runs its own forward pass).
+    def _log(self, key: str, value: float | th.Tensor) -> None:
+        """Keep ``value`` for this ``train()``'s mean; a tensor stays a tensor until recording.
+
+        Tensors (e.g. the robust loss of each minibatch, detached) are read back in one
+        operation by :meth:`lrpg_record_logs`, not one host read per minibatch.
         """
-        dist = getattr(self.policy, "action_dist", None)
-        if dist is None or getattr(dist, "distribution", None) is None:
-            return None
-        out = distribution_output(dist)
-        if out.shape[0] != obs.shape[0] or not out.requires_grad:
-            return None
-        return out
+        if isinstance(value, th.Tensor):
+            self._lrpg_logs.setdefault(key, []).append(value.detach())
+        else:
+            self._lrpg_logs.setdefault(key, []).append(float(value))
 
-    def _lrpg_record_logs(self) -> None:
+    def lrpg_record_logs(self) -> None:
         """End of ``train()``: ``train/lambda``, ``train/k1``, ``train/k1_hat``, ``train/robust_*``."""
         if self.robustness is None:
             return
@@ -278,6 +327,22 @@ class LexicographicMixin:
             self.logger.record("train/k1_hat", state.k1_hat)
         for key, values in self._lrpg_logs.items():
             self.logger.record(f"train/{key}", float(np.mean(_as_floats(values))))
+
+
+def _minibatch_output(policy: Any, obs: th.Tensor) -> th.Tensor:
+    """``pi(x)`` (or the mean actions) of the minibatch, with its graph.
+
+    SB3's actor-critic policies keep the distribution of their last forward pass in
+    ``policy.action_dist``; right after ``evaluate_actions`` it is the minibatch's, with its
+    graph, so it is read rather than computed again. A policy that does not keep it (a custom
+    ``evaluate_actions``) gets its own forward pass.
+    """
+    dist = getattr(policy, "action_dist", None)
+    if dist is not None and getattr(dist, "distribution", None) is not None:
+        out = distribution_output(dist)
+        if out.shape[0] == obs.shape[0] and out.requires_grad:
+            return out
+    return policy_output(policy, obs)
 
 
 def _as_floats(values: list[float | th.Tensor]) -> list[float]:

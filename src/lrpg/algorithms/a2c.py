@@ -36,7 +36,7 @@ class LRA2C(LexicographicMixin, A2C):
     ``w_k1 * (policy_loss + ent_coef * entropy_loss) + vf_coef * value_loss + w_robust * K``,
     with the weights of the PB-LRL state (eq. 1) and the robust term off during the warm-up; see
     :class:`lrpg.algorithms.ppo.LRPPO` for the details, the logged keys and the
-    ``_extra_loss`` hook, which LRA2C shares.
+    ``lrpg_terms`` hook, which LRA2C shares.
 
     With ``robustness=KD(kernel)`` (discrete actions) the policy gains ``policy.q_net``, a linear
     head on the value latent; ``vf_coef * MSE(Q(x, u_t), R_t)`` is added to the loss from the first
@@ -161,8 +161,8 @@ class LRA2C(LexicographicMixin, A2C):
         # Update optimizer learning rate
         self._update_learning_rate(self.policy.optimizer)
 
-        # --- LRPG --- reset the per-update logs (and take eq. 1's step for k1_estimate="return")
-        self._lrpg_begin_train()
+        # --- LRPG --- reset the logs; with K1 = the recent return, eq. 1's step on lambda
+        self.lrpg_begin_update()
 
         # This will only loop once (get all data in one go)
         for rollout_data in self.rollout_buffer.get(batch_size=None):
@@ -171,8 +171,9 @@ class LRA2C(LexicographicMixin, A2C):
                 # Convert discrete action from float to long
                 actions = actions.long().flatten()
 
-            # --- LRPG --- upstream's evaluate_actions, or one pass over [x, kernel(x)]
-            values, log_prob, entropy = self._evaluate_actions(rollout_data, actions)
+            # --- LRPG --- upstream's evaluate_actions, plus pi(x) and pi(y = kernel(x)) once robust
+            evaluation = self.lrpg_evaluate(rollout_data, actions)
+            values, log_prob, entropy = evaluation.values, evaluation.log_prob, evaluation.entropy
             values = values.flatten()
 
             # Normalize advantage (not present in the original implementation)
@@ -193,16 +194,10 @@ class LRA2C(LexicographicMixin, A2C):
             else:
                 entropy_loss = -th.mean(entropy)
 
-            loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-
-            # --- LRPG --- the combined loss of eq. 8 (upstream's loss when _extra_loss returns None)
-            extra = self._extra_loss(rollout_data, actions, policy_loss)
-            if extra is not None:
-                loss = (
-                    extra.k1_weight * (policy_loss + self.ent_coef * entropy_loss)
-                    + self.vf_coef * value_loss
-                    + extra.term
-                )
+            # --- LRPG --- eq. 8's combined loss (upstream's loss when robustness is off)
+            loss = self.lrpg_loss(
+                rollout_data, actions, evaluation, policy_loss, entropy_loss, value_loss
+            )
 
             # Optimization step
             self.policy.optimizer.zero_grad()
@@ -211,6 +206,8 @@ class LRA2C(LexicographicMixin, A2C):
             # Clip grad norm
             th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
+            # --- LRPG --- lambda moves only with an applied step (k1_estimate="surrogate")
+            self.lrpg_step_applied(policy_loss)
 
         explained_var = explained_variance(
             self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()
@@ -225,7 +222,7 @@ class LRA2C(LexicographicMixin, A2C):
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
         # --- LRPG --- train/lambda, train/k1, train/k1_hat, train/robust_loss, train/robust_weight
-        self._lrpg_record_logs()
+        self.lrpg_record_logs()
 
     def learn(
         self: SelfLRA2C,

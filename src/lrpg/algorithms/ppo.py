@@ -20,13 +20,13 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import explained_variance
 from torch.nn import functional as F
 
-from lrpg.algorithms._lrpg import ExtraLoss, LexicographicMixin
+from lrpg.algorithms._lrpg import ExtraLoss, LexicographicMixin, PolicyEvaluation
 from lrpg.lexicographic import LexicographicConfig
 from lrpg.objectives import KD, KT
 
 SelfLRPPO = TypeVar("SelfLRPPO", bound="LRPPO")
 
-__all__ = ["LRPPO", "ExtraLoss"]
+__all__ = ["LRPPO", "ExtraLoss", "PolicyEvaluation"]
 
 
 class LRPPO(LexicographicMixin, PPO):
@@ -42,16 +42,15 @@ class LRPPO(LexicographicMixin, PPO):
     With ``robustness=None``, or before the warm-up ends, the parameters are bit-for-bit those of
     ``PPO`` with the same arguments and seed.
 
-    **Extending.** The LRPG term is produced by one overridable method,
-    ``_extra_loss(rollout_data, actions, policy_loss) -> ExtraLoss | None``: return ``None`` to
+    **Extending.** The LRPG step is one overridable method,
+    ``lrpg_terms(rollout_data, actions, evaluation) -> ExtraLoss | None``: return ``None`` to
     keep PPO's loss unchanged, or ``ExtraLoss(term, k1_weight)`` to use
     ``k1_weight * (policy_loss + ent_coef * entropy_loss) + vf_coef * value_loss + term``.
     SA-PPO subclasses LRPPO and returns ``ExtraLoss(kappa * KL, 1.0)``; ``self.robust_active``
-    tells whether the warm-up is over. The minibatch's forward pass goes through
-    ``_evaluate_actions(rollout_data, actions)``: upstream's ``evaluate_actions``, except that after
-    the warm-up, with ``robustness`` set and minibatches of at most ``joint_pass_max_batch`` rows
-    (128), it evaluates ``x`` and ``y = kernel(x)`` in one pass and leaves ``pi(x)``, ``pi(y)``
-    in ``self._lrpg_joint`` for ``_extra_loss`` (``docs/algorithms.md``).
+    tells whether the warm-up is over. ``evaluation`` (:class:`~lrpg.algorithms._lrpg.PolicyEvaluation`)
+    is upstream's ``evaluate_actions`` output plus, after the warm-up, ``pi(x)`` and
+    ``pi(y = kernel(x))``; for minibatches of at most ``joint_pass_max_batch`` rows (128) both
+    come from one pass over ``[x, y]`` (``docs/algorithms.md``).
 
     Logged (``self.logger``): ``train/lambda``, ``train/k1``, ``train/k1_hat``,
     ``train/robust_loss`` (after the warm-up), ``train/robust_weight`` (0 during the warm-up),
@@ -174,8 +173,8 @@ class LRPPO(LexicographicMixin, PPO):
         if self.clip_range_vf is not None:
             clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
 
-        # --- LRPG --- reset the per-update logs (and take eq. 1's step for k1_estimate="return")
-        self._lrpg_begin_train()
+        # --- LRPG --- reset the logs; with K1 = the recent return, eq. 1's step on lambda
+        self.lrpg_begin_update()
 
         entropy_losses = []
         pg_losses, value_losses = [], []
@@ -192,8 +191,13 @@ class LRPPO(LexicographicMixin, PPO):
                     # Convert discrete action from float to long
                     actions = rollout_data.actions.long().flatten()
 
-                # --- LRPG --- upstream's evaluate_actions, or one pass over [x, kernel(x)]
-                values, log_prob, entropy = self._evaluate_actions(rollout_data, actions)
+                # --- LRPG --- upstream's evaluate_actions, plus pi(x) and pi(y = kernel(x)) once robust
+                evaluation = self.lrpg_evaluate(rollout_data, actions)
+                values, log_prob, entropy = (
+                    evaluation.values,
+                    evaluation.log_prob,
+                    evaluation.entropy,
+                )
                 values = values.flatten()
                 # Normalize advantage
                 advantages = rollout_data.advantages
@@ -236,16 +240,10 @@ class LRPPO(LexicographicMixin, PPO):
 
                 entropy_losses.append(entropy_loss.item())
 
-                # --- LRPG --- the combined loss of eq. 8 (upstream's loss when _extra_loss returns None)
-                extra = self._extra_loss(rollout_data, actions, policy_loss)
-                if extra is None:
-                    loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-                else:
-                    loss = (
-                        extra.k1_weight * (policy_loss + self.ent_coef * entropy_loss)
-                        + self.vf_coef * value_loss
-                        + extra.term
-                    )
+                # --- LRPG --- eq. 8's combined loss (upstream's loss when robustness is off)
+                loss = self.lrpg_loss(
+                    rollout_data, actions, evaluation, policy_loss, entropy_loss, value_loss
+                )
 
                 # Calculate approximate form of reverse KL Divergence for early stopping
                 # see issue #417: https://github.com/DLR-RM/stable-baselines3/issues/417
@@ -270,6 +268,8 @@ class LRPPO(LexicographicMixin, PPO):
                 # Clip grad norm
                 th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
                 self.policy.optimizer.step()
+                # --- LRPG --- lambda moves only with an applied step (k1_estimate="surrogate")
+                self.lrpg_step_applied(policy_loss)
 
             self._n_updates += 1
             if not continue_training:
@@ -295,7 +295,7 @@ class LRPPO(LexicographicMixin, PPO):
         if self.clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
         # --- LRPG --- train/lambda, train/k1, train/k1_hat, train/robust_loss, train/robust_weight
-        self._lrpg_record_logs()
+        self.lrpg_record_logs()
 
     def learn(
         self: SelfLRPPO,

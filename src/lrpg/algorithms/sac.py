@@ -14,15 +14,16 @@ on the replay batch, where ``L_actor = E[alpha log pi - min Q]`` is SAC's own ac
 ``tanh mu`` the squashed mean action (the deterministic action SAC's ``predict`` returns) and
 ``(w_1, w_2)`` the PB-LRL weights of :meth:`lrpg.lexicographic.LexicographicState.weights`
 (eq. 8: ``(beta1 + lambda beta2, beta2)``, normalised by default). The gradient of K_T flows
-through ``mu(x)`` with ``mu(y)`` held constant (eq. 7; ``KT(..., target="clean")`` reverses it).
+through ``mu(x)`` with ``mu(y)`` held constant (eq. 7; ``KT(..., gradient="disturbed")`` reverses it).
 There are no action probabilities for continuous actions, so K_T compares the mean actions; it
 has the same fixed points as eq. 6 (policies whose mean does not depend on the observation) and
 is what :func:`lrpg.objectives.policy_output` computes for SAC's actor.
 
-K1, the objective protected by the lexicographic constraint, is estimated as minus SAC's actor
-loss (the soft value ``E[min Q - alpha log pi]`` of the batch, one estimate per gradient step)
-or, with ``LexicographicConfig(k1_estimate="return")``, as the mean return of the recent
-episodes (one estimate per ``train()`` call in which an episode has ended).
+K1, the objective protected by the lexicographic constraint, is by default the mean return of
+the recent episodes (one estimate per ``train()`` call in which an episode has ended, see
+:meth:`~lrpg.algorithms._lrpg.LexicographicMixin.recent_return`) or, with
+``LexicographicConfig(k1_estimate="surrogate")``, minus SAC's actor loss (the soft value
+``E[min Q - alpha log pi]`` of the batch, one estimate per gradient step), the authors' choice.
 
 With ``robustness=None`` :class:`LRSAC` is SAC bit for bit (``tests/algorithms/test_sac.py``).
 """
@@ -114,7 +115,6 @@ class LRSAC(LexicographicMixin, SAC):
     ):
         # Set before SAC.__init__, which calls _setup_model(); SB3's load() overwrites them.
         self._init_lrpg(check_robustness(robustness), lexicographic)
-        self._k1_episode_num = 0  # episodes seen by the last "return" K1 estimate
         super().__init__(
             policy,
             env,
@@ -150,28 +150,18 @@ class LRSAC(LexicographicMixin, SAC):
         super()._setup_model()
         self._setup_lrpg()
 
-    def _return_k1(self) -> float | None:
-        """Mean return of the recent episodes, when an episode ended since the last estimate."""
-        if len(self.ep_info_buffer) == 0 or self._episode_num == self._k1_episode_num:
-            return None
-        self._k1_episode_num = self._episode_num
-        return float(np.mean([info["r"] for info in self.ep_info_buffer]))
-
     def _robust_loss(self, obs: th.Tensor, mean_actions: th.Tensor) -> RobustLoss:
         """K_T on the replay batch: ``1/2 ||tanh mu(x) - tanh mu(y)||^2``, ``y ~ kernel(x)``.
 
         ``mu(x)`` is the actor's mean on the clean batch, already computed for SAC's own loss, so
         the robust term costs one more actor pass on ``y``: without gradient for eq. 7 (the
-        target ``tanh mu(y)`` is a constant), with gradient for ``target="clean"``. The same
+        target ``tanh mu(y)`` is a constant), with gradient for ``gradient="disturbed"``. The same
         value as ``self.robustness.loss(self.actor, obs)``, computed without repeating ``mu(x)``.
         Attacks used as kernels receive the SAC policy.
         """
         assert self.robustness is not None
         y = disturb(self.robustness.kernel, obs, self.policy, self._lrpg_generator)
-        if self.robustness.target == "paper":
-            with th.no_grad():
-                out_y = policy_output(self.actor, y)
-        else:
+        with th.set_grad_enabled(self.robustness.grad_disturbed):
             out_y = policy_output(self.actor, y)
         return self.robustness.loss_from_outputs(th.tanh(mean_actions), out_y)
 
@@ -190,18 +180,10 @@ class LRSAC(LexicographicMixin, SAC):
         ent_coef_losses, ent_coefs = [], []
         actor_losses, critic_losses = [], []
 
-        # --- LRPG ---
+        # --- LRPG --- reset the logs; with K1 = the recent return, eq. 1's step on lambda
+        self.lrpg_begin_update()
         lrpg = self.robustness is not None
         active = self.robust_active
-        state = self.lexicographic_state
-        use_surrogate = self.lexicographic.k1_estimate == "surrogate"
-        self._lrpg_logs = {}
-        if lrpg and not use_surrogate:
-            k1_return = self._return_k1()
-            if k1_return is not None:
-                state.step(k1_return, active=active)
-                self._log("k1", k1_return)
-        # --- end LRPG ---
 
         for gradient_step in range(gradient_steps):
             # Sample replay buffer
@@ -287,20 +269,17 @@ class LRSAC(LexicographicMixin, SAC):
             min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
             actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
             actor_losses.append(actor_loss.item())
+            actor_loss_k1 = actor_loss  # --- LRPG --- SAC's own actor loss, before eq. 8
 
             # --- LRPG ---
-            # Eq. 8: one step on w1 * actor loss + w2 * K_T (weights from lambda before this
-            # step), and the lambda step of eq. 1 with K1 = -actor loss.
+            # Eq. 8: one step on w1 * actor loss + w2 * K_T, the weights from lambda as it is
             if lrpg:
-                k1_weight, robust_weight = state.weights()
-                if use_surrogate:
-                    state.step(-actor_losses[-1], active=active)
-                    self._log("k1", -actor_losses[-1])
+                k1_weight, robust_weight = self.lexicographic_state.weights()
                 if active:
                     assert self.robustness is not None
                     robust = self._robust_loss(replay_data.observations, mean_actions)
                     actor_loss = k1_weight * actor_loss + robust_weight * robust.loss
-                    self._log("robust_loss", robust.value)
+                    self._log("robust_loss", robust.loss)
                 self._log("robust_weight", robust_weight if active else 0.0)
             # --- end LRPG ---
 
@@ -308,6 +287,8 @@ class LRSAC(LexicographicMixin, SAC):
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()
+            # --- LRPG --- with k1_estimate="surrogate", eq. 1's step with K1 = -actor loss
+            self.lrpg_step_applied(actor_loss_k1)
 
             # Update target networks
             if gradient_step % self.target_update_interval == 0:
@@ -323,7 +304,7 @@ class LRSAC(LexicographicMixin, SAC):
         self.logger.record("train/critic_loss", np.mean(critic_losses))
         if len(ent_coef_losses) > 0:
             self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
-        self._lrpg_record_logs()  # --- LRPG ---
+        self.lrpg_record_logs()  # --- LRPG ---
 
     def learn(
         self: SelfLRSAC,

@@ -37,7 +37,7 @@ from stable_baselines3.common.type_aliases import (
     Schedule,
 )
 
-from lrpg.algorithms._lrpg import ExtraLoss
+from lrpg.algorithms._lrpg import ExtraLoss, PolicyEvaluation
 from lrpg.algorithms.ppo import LRPPO
 from lrpg.disturbances import KLAttack, policy_kl
 from lrpg.disturbances.presets import PAPER_UNIFORM_BOUNDS, env_family
@@ -219,8 +219,8 @@ class SAPPO(LRPPO):
             method=self.attack_method,
         )
 
-    def _extra_loss(
-        self, rollout_data: RolloutBufferSamples, actions: th.Tensor, policy_loss: th.Tensor
+    def lrpg_terms(
+        self, rollout_data: RolloutBufferSamples, actions: th.Tensor, evaluation: PolicyEvaluation
     ) -> ExtraLoss | None:
         """``kappa * mean_x KL(pi(x) || pi(x_adv))``, or ``None`` (upstream PPO's loss) when
         ``kappa == 0``, during the warm-up, or while the ramped radius is still 0."""
@@ -239,7 +239,7 @@ class SAPPO(LRPPO):
         self._log("sa_weight", self.kappa)
         return ExtraLoss(term=self.kappa * kl, k1_weight=1.0)
 
-    def _lrpg_record_logs(self) -> None:
+    def lrpg_record_logs(self) -> None:
         """End of ``train()``: ``train/sa_kl``, ``train/sa_eps``, ``train/sa_weight``."""
         for key, values in self._lrpg_logs.items():
             self.logger.record(f"train/{key}", float(np.mean(values)))

@@ -86,9 +86,10 @@ class MethodSpec:
     def default_options(self) -> dict[str, Any]:
         """Method options stored in the run config (the algorithm's own defaults otherwise)."""
         if self.robustness is not None and ROBUSTNESS_KINDS[self.robustness][0] == "KT":
-            # the experiments follow the gradient direction of the authors' released code,
-            # which produced the paper's tables: see docs/algorithms.md ("Which K_T gradient")
-            return {"lexicographic": {}, "kt_target": "clean"}
+            # the experiments follow the gradient direction of the authors' released code
+            # (through pi(y)), which produced the paper's tables: see docs/algorithms.md
+            # ("Which K_T gradient")
+            return {"lexicographic": {}, "kt_gradient": "disturbed"}
         if self.robustness is not None:
             return {"lexicographic": {}}
         if self.kappa is not None:
@@ -98,6 +99,8 @@ class MethodSpec:
     def validate_options(self, options: Mapping[str, Any]) -> None:
         """Refuse option keys this method does not take, and bad lexicographic settings."""
         allowed = set(self.default_options())
+        if "kt_gradient" in allowed:
+            allowed.add("kt_target")  # the option's old name, in configs written before the rename
         if self.kappa is not None:
             allowed |= set(SA_PPO_OPTION_TYPES)
             for key, types in SA_PPO_OPTION_TYPES.items():
@@ -127,11 +130,25 @@ class MethodSpec:
                 raise ValueError(
                     f"method_options.lexicographic of {self.name!r}: {error}"
                 ) from None
-        if "kt_target" in options and options["kt_target"] not in ("paper", "clean"):
+        if "kt_gradient" in options and options["kt_gradient"] not in ("clean", "disturbed"):
             raise ValueError(
-                f"method_options.kt_target of {self.name!r} must be 'paper' or 'clean', "
-                f"got {options['kt_target']!r}"
+                f"method_options.kt_gradient of {self.name!r} must be 'clean' (eq. 7, through "
+                f"pi(x)) or 'disturbed' (the authors' code, through pi(y)), got {options['kt_gradient']!r}"
             )
+        if "kt_target" in options:
+            if options["kt_target"] not in _KT_TARGET_TO_GRADIENT:
+                raise ValueError(
+                    f"method_options.kt_target of {self.name!r} (the old name of kt_gradient) "
+                    f"must be 'paper' or 'clean', got {options['kt_target']!r}"
+                )
+            if (
+                options.get("kt_gradient", _KT_TARGET_TO_GRADIENT[options["kt_target"]])
+                != (_KT_TARGET_TO_GRADIENT[options["kt_target"]])
+            ):
+                raise ValueError(
+                    f"method_options of {self.name!r} set kt_target={options['kt_target']!r} and "
+                    f"kt_gradient={options['kt_gradient']!r}, which disagree; set kt_gradient only"
+                )
         if "kappa" in options and (
             not isinstance(options["kappa"], (int, float)) or options["kappa"] < 0
         ):
@@ -154,7 +171,11 @@ class MethodSpec:
                 if kernel == "uniform"
                 else GaussianNoise(noise["gaussian_std"])
             )
-            objective_kwargs = {"target": options["kt_target"]} if "kt_target" in options else {}
+            objective_kwargs = {}
+            if "kt_gradient" in options:
+                objective_kwargs["gradient"] = options["kt_gradient"]
+            elif "kt_target" in options:
+                objective_kwargs["gradient"] = _KT_TARGET_TO_GRADIENT[options["kt_target"]]
             kwargs["robustness"] = getattr(objectives, objective_name)(
                 perturbation, **objective_kwargs
             )
@@ -162,6 +183,10 @@ class MethodSpec:
         if self.kappa is not None:
             kwargs.update({key: value for key, value in options.items()})
         return kwargs
+
+
+#: ``kt_target`` (the option's old name) as the side that carries the gradient.
+_KT_TARGET_TO_GRADIENT = {"paper": "clean", "clean": "disturbed"}
 
 
 def _builtin_methods() -> dict[str, MethodSpec]:
