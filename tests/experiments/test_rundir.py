@@ -115,7 +115,15 @@ def test_locks_have_a_heartbeat_and_stale_remote_locks_are_taken_over(tmp_path: 
         assert time.time() - run.lock_path.stat().st_mtime < 1.0  # refreshed by the heartbeat
     assert not run.lock_path.exists()
 
-    # a lock from another host: alive while its heartbeat is recent, taken over once stale
+    # on a local file system the kernel lock decides: a record naming another host (a container
+    # restarted under a new hostname) whose lock the kernel grants is provably gone
+    run.lock_path.write_text(json.dumps({"host": "some-other-host", "pid": 1}))
+    with run.locked():
+        assert json.loads(run.lock_path.read_text())["pid"] == os.getpid()
+
+    # on a shared file system, a lock from another host is alive while its heartbeat is
+    # recent, and taken over once stale
+    monkeypatch.setattr(rundir, "on_shared_filesystem", lambda path: True)
     run.lock_path.write_text(json.dumps({"host": "some-other-host", "pid": 1}))
     with pytest.raises(ValueError, match=r"refreshed \d+ s ago"):
         with run.locked():

@@ -225,6 +225,7 @@ class RunDir:
         """
         from lrpg.experiments.artifacts import file_digest
 
+        self.check_lock()
         payload: dict[str, Any] = {
             "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             **(info or {}),
@@ -312,41 +313,31 @@ class RunDir:
 
     @contextlib.contextmanager
     def locked(self) -> Iterator[None]:
-        """Hold the run's lock file while writing to it, so two processes (a sweep started twice)
-        never write one run at once.
+        """Hold the run's lock while writing to it, so two processes (a sweep started twice, two
+        Ray workers) never write one run at once.
 
-        While held, a background thread refreshes the file's modification time every
-        :data:`LOCK_HEARTBEAT_S` seconds. A lock is taken over when it is stale: left by a dead
-        process on this host, or by a process on another host (a Ray worker) whose heartbeat
-        stopped more than :data:`LOCK_STALE_AFTER_S` seconds ago.
+        The lock is a kernel lock (``fcntl.flock``) on the lock file, which also holds its
+        owner (host, pid, a random token). The kernel releases it when its process dies, even by
+        SIGKILL, so on one host a lock is held exactly while its process runs and there is no
+        stale lock to judge. On a shared (network) file system, where ``flock`` may not reach
+        across hosts, the owner record decides: another host's record is respected while its
+        heartbeat (the file's modification time, refreshed every :data:`LOCK_HEARTBEAT_S`
+        seconds) is less than :data:`LOCK_STALE_AFTER_S` seconds old. A new owner takes over by
+        writing its record to a temporary file, locking it and renaming it into place (atomic),
+        and then checks that the lock file is still its own; it checks again before every
+        destructive step (:meth:`claim` archiving files, :meth:`mark`), and releasing removes the
+        lock file only while it is still its own.
 
         :raises ValueError: another live process holds the lock.
         """
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        owner = {"host": socket.gethostname(), "pid": os.getpid()}
-        for _ in range(2):
-            try:
-                fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-            except FileExistsError:
-                holder, age = _read_lock(self.lock_path), _lock_age(self.lock_path)
-                if holder is not None and _is_alive(holder, age):
-                    raise ValueError(
-                        f"run {str(self.path)!r} is being written by pid {holder.get('pid')} on "
-                        f"{holder.get('host')!r} (lock {str(self.lock_path)!r}, refreshed "
-                        f"{age:.0f} s ago; a lock from another host is "
-                        f"taken over once it is {LOCK_STALE_AFTER_S:.0f} s old); not touching it"
-                    ) from None
-                self.lock_path.unlink(missing_ok=True)  # stale: its process is gone
-                continue
-            with os.fdopen(fd, "w") as handle:
-                json.dump(owner, handle)
-            break
-        else:  # pragma: no cover - another process re-created the lock in between
-            raise ValueError(f"could not take the lock {str(self.lock_path)!r}")
+        lock = _RunLock(self.lock_path, self.path)
+        lock.acquire()
+        self._lock: _RunLock | None = lock
         stop = threading.Event()
         heartbeat = threading.Thread(
-            target=_refresh_lock,
-            args=(self.lock_path, stop, LOCK_HEARTBEAT_S),
+            target=lock.refresh,
+            args=(stop, LOCK_HEARTBEAT_S),
             name=f"lock heartbeat {self.path.name}",
             daemon=True,
         )
@@ -356,7 +347,22 @@ class RunDir:
         finally:
             stop.set()
             heartbeat.join()
-            self.lock_path.unlink(missing_ok=True)
+            self._lock = None
+            lock.release()
+
+    def check_lock(self) -> None:
+        """Refuse to go on when this process took the run's lock and no longer owns it.
+
+        Called before every destructive step; a no-op outside :meth:`locked`.
+        :raises ValueError: the lock file is gone or holds another owner.
+        """
+        lock = getattr(self, "_lock", None)
+        if lock is not None and not lock.owned():
+            holder = _read_lock(self.lock_path)
+            raise ValueError(
+                f"run {str(self.path)!r}: this process (pid {os.getpid()}) lost its lock "
+                f"{str(self.lock_path)!r} (now held by {holder}); stopping without writing"
+            )
 
     def claim(self, config: Mapping[str, Any], verify_model: bool = True) -> str:
         """Prepare the directory for ``config`` and return the state to resume from.
@@ -381,6 +387,8 @@ class RunDir:
                     f"(differing keys: {sorted(diff_keys(stored, config))}); refusing to reuse "
                     "it. Use another output directory."
                 )
+        if state in ("done", "trained", "partial"):
+            self.check_lock()
         if state == "done" and (problems := self.damaged(DONE_MARKER)):
             moved = self.archive_files((EVALUATION_FILE, DONE_MARKER))
             self.notes.append(f"{'; '.join(problems)}: moved to {str(moved)!r}, evaluating again")
@@ -447,18 +455,184 @@ def _check_model_zip(path: Path) -> list[str]:
     return []
 
 
+#: file system types on which ``flock`` may not reach across hosts (judged by heartbeat)
+SHARED_FILESYSTEMS: frozenset[str] = frozenset(
+    {
+        "nfs",
+        "nfs4",
+        "cifs",
+        "smb3",
+        "smbfs",
+        "ceph",
+        "glusterfs",
+        "lustre",
+        "gpfs",
+        "beegfs",
+        "9p",
+        "afs",
+        "ocfs2",
+        "gfs2",
+        "fuse.sshfs",
+        "fuse.glusterfs",
+        "fuse.cephfs",
+        "fuse.juicefs",
+        "fuse.s3fs",
+        "fuse.gcsfuse",
+    }
+)
+
+
+class _RunLock:
+    """One process's hold on a run's lock file (see :meth:`RunDir.locked`)."""
+
+    def __init__(self, path: Path, run_path: Path) -> None:
+        import uuid
+
+        self.path = path
+        self.run_path = run_path
+        self.owner = {"host": socket.gethostname(), "pid": os.getpid(), "token": uuid.uuid4().hex}
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        for _ in range(20):
+            fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
+            kernel = _flock(fd)
+            if kernel is False:
+                os.close(fd)
+                self._refuse(_read_lock(self.path), "it holds the file's kernel lock")
+            if not _same_file(fd, self.path):  # released (removed) or taken over meanwhile
+                os.close(fd)
+                continue
+            try:
+                holder = _read_fd(fd)
+                if holder is not None and _is_alive(holder, _lock_age(self.path), kernel, self):
+                    self._refuse(holder, _why_alive(holder))
+                self._take_over(fd)
+            finally:
+                os.close(fd)
+            if self.owned():
+                return
+            self._close()
+        raise ValueError(
+            f"could not take the lock {str(self.path)!r} of run {str(self.run_path)!r}: other "
+            "processes keep replacing it"
+        )
+
+    def _take_over(self, fd: int) -> None:
+        """Put a new lock file with this owner in place, atomically, holding its kernel lock."""
+        tmp = self.path.with_name(f"{self.path.name}.{self.owner['token']}.tmp")
+        new_fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_RDWR, 0o644)
+        try:
+            _flock(new_fd)
+            os.write(new_fd, json.dumps(self.owner).encode())
+            os.fsync(new_fd)
+            os.replace(tmp, self.path)
+        except BaseException:
+            os.close(new_fd)
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        self.fd = new_fd
+
+    def owned(self) -> bool:
+        """Whether the lock file in place is the one this process wrote (and holds)."""
+        if self.fd is None or not _same_file(self.fd, self.path):
+            return False
+        holder = _read_lock(self.path)
+        return holder is not None and holder.get("token") == self.owner["token"]
+
+    def refresh(self, stop: threading.Event, every: float) -> None:
+        """Touch the lock file every ``every`` seconds until ``stop`` is set (the heartbeat)."""
+        while not stop.wait(every):
+            with contextlib.suppress(OSError, TypeError):  # a closed lock: the caller notices
+                if self.fd is not None:
+                    os.utime(self.fd)
+
+    def release(self) -> None:
+        """Remove the lock file if it is still this process's, then drop the kernel lock."""
+        if self.owned():
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
+        self._close()
+
+    def _close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+    def _refuse(self, holder: Mapping[str, Any] | None, why: str) -> None:
+        holder = holder or {}
+        raise ValueError(
+            f"run {str(self.run_path)!r} is being written by pid {holder.get('pid')} on "
+            f"{holder.get('host')!r} (lock {str(self.path)!r}, refreshed "
+            f"{_lock_age(self.path):.0f} s ago; {why}); not touching it"
+        )
+
+
+def _flock(fd: int) -> bool | None:
+    """Take the kernel lock of ``fd`` without waiting: True, False (another process holds it)
+    or None (the file system has no ``flock``: the owner record alone decides)."""
+    import errno
+
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    except OSError as error:
+        if error.errno in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+            return None
+        raise
+    return True
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether ``path`` still names the file open as ``fd``."""
+    try:
+        here, there = os.fstat(fd), os.stat(path)
+    except OSError:
+        return False
+    return (here.st_dev, here.st_ino) == (there.st_dev, there.st_ino)
+
+
+def _read_fd(fd: int) -> dict[str, Any] | None:
+    """The owner record of an open lock file (None: empty or unreadable)."""
+    try:
+        data = os.pread(fd, 1 << 16, 0)
+        holder = json.loads(data) if data else None
+    except (OSError, ValueError):
+        return None
+    return holder if isinstance(holder, dict) else None
+
+
+def on_shared_filesystem(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` lies on a network file system (:data:`SHARED_FILESYSTEMS`), judged
+    from the longest mount point above it in ``/proc/self/mounts`` (False where unknown)."""
+    try:
+        mounts = Path("/proc/self/mounts").read_text().splitlines()
+    except OSError:
+        return False
+    target = os.path.realpath(path)
+    best, fstype = "", ""
+    for line in mounts:
+        parts = line.split()
+        if len(parts) < 3:
+            continue
+        point = parts[1].replace("\\040", " ")
+        inside = target == point or target.startswith(point.rstrip("/") + "/")
+        if inside and len(point) >= len(best):
+            best, fstype = point, parts[2]
+    return fstype in SHARED_FILESYSTEMS
+
+
 def _read_lock(path: Path) -> dict[str, Any] | None:
     try:
-        return json.loads(path.read_text())
+        holder = json.loads(path.read_text())
     except (OSError, ValueError):
-        return None  # vanished or half-written: treated as stale
-
-
-def _refresh_lock(path: Path, stop: threading.Event, every: float) -> None:
-    """Touch ``path`` every ``every`` seconds until ``stop`` is set (the lock's heartbeat)."""
-    while not stop.wait(every):
-        with contextlib.suppress(OSError):  # a vanished lock is the caller's to notice
-            os.utime(path)
+        return None  # vanished or half-written
+    return holder if isinstance(holder, dict) else None
 
 
 def _lock_age(path: Path) -> float:
@@ -469,14 +643,38 @@ def _lock_age(path: Path) -> float:
         return 0.0
 
 
-def _is_alive(holder: Mapping[str, Any], age: float) -> bool:
-    """Whether a lock's process still runs: on this host, asked of the OS; on another host,
-    judged by the heartbeat (refreshed less than :data:`LOCK_STALE_AFTER_S` seconds ago)."""
-    if holder.get("host") != socket.gethostname():
-        return age < LOCK_STALE_AFTER_S
+def _is_alive(holder: Mapping[str, Any], age: float, kernel: bool | None, lock: _RunLock) -> bool:
+    """Whether the owner recorded in a lock file whose kernel lock this process just obtained
+    (``kernel`` True; None where the file system has none) may still be running.
+
+    With the kernel lock on a local file system: no, whatever host it names (a container
+    restarted under a new hostname on the same machine included): the kernel would not have
+    granted the lock while its process lived. On this host without a kernel lock: asked of the
+    OS by pid. From another host on a shared file system: judged by the heartbeat, alive while
+    the file was refreshed less than :data:`LOCK_STALE_AFTER_S` seconds ago.
+    """
+    if holder.get("token") == lock.owner["token"]:
+        return False
+    if holder.get("host") == socket.gethostname():
+        return kernel is None and _pid_alive(holder.get("pid"))
+    if kernel and not on_shared_filesystem(lock.path.parent):
+        return False
+    return age < LOCK_STALE_AFTER_S
+
+
+def _why_alive(holder: Mapping[str, Any]) -> str:
+    if holder.get("host") == socket.gethostname():
+        return "that process is running"
+    return (
+        "it is on another host sharing this file system; its lock is taken over once its "
+        f"heartbeat is {LOCK_STALE_AFTER_S:.0f} s old"
+    )
+
+
+def _pid_alive(pid: Any) -> bool:
     try:
-        os.kill(int(holder["pid"]), 0)
-    except (KeyError, TypeError, ValueError, ProcessLookupError):
+        os.kill(int(pid), 0)
+    except (TypeError, ValueError, ProcessLookupError, OverflowError):
         return False
     except PermissionError:
         return True
