@@ -8,6 +8,11 @@ under bounded noise (when the noise cannot make one cell look like another) and 
 which is exactly the freedom LRPG uses (Section 4): vanilla training only sees clean
 observations and has no reason to prefer the robust ones.
 
+:class:`SignMatch` is the opposite case, built so that robustness *costs* return: the right action
+is the sign of the observation, and noise much larger than the signal makes the most robust
+policy (a constant one) lose half the return. It is the probe of the lexicographic constraint:
+a strong robust term must be held back by lambda so that the return stays within the tolerance.
+
 >>> env = LavaCorridor(path="RD")
 >>> obs, _ = env.reset(seed=0)
 >>> obs.tolist()
@@ -133,6 +138,56 @@ class LavaCorridor(gym.Env[np.ndarray, np.int64]):
         ax, ay = self.cells[self._index].astype(int)
         grid[ay][ax] = "X" if self._in_lava else "A"
         return "\n".join("".join(row) for row in grid)
+
+
+class SignMatch(gym.Env[np.ndarray, np.int64]):
+    """Guess the sign: the observation is ``+1`` or ``-1``, action 1 (resp. 0) earns reward 1.
+
+    Each step draws a new sign uniformly; an episode lasts ``length`` steps, so the optimal
+    return is ``J* = length`` and any constant policy gets ``length / 2`` in expectation. Under
+    uniform observation noise of bound ``b > 1`` the sign survives with probability
+    ``(b + 1) / (2b)`` only, so a policy invariant to the noise (small K_T) must ignore the
+    observation and lose return: the utility-robustness trade-off in its simplest form.
+
+    >>> env = SignMatch(length=3)
+    >>> obs, _ = env.reset(seed=0)
+    >>> reward = env.step(int(obs[0] > 0))[1]
+    >>> reward
+    1.0
+
+    :param length: steps per episode (>= 1).
+    """
+
+    def __init__(self, length: int = 10) -> None:
+        if not isinstance(length, int) or isinstance(length, bool) or length < 1:
+            raise ValueError(f"length must be an integer >= 1, got {length!r}")
+        self.length = length
+        self.action_space = spaces.Discrete(2)
+        self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self._sign = 1.0
+        self._t = 0
+
+    def _draw(self) -> np.ndarray:
+        self._sign = 1.0 if self.np_random.random() < 0.5 else -1.0
+        return np.array([self._sign], dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """Start an episode with a fresh sign (seeded through ``np_random``)."""
+        super().reset(seed=seed)
+        self._t = 0
+        return self._draw(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Reward 1 when ``action`` is 1 for a positive sign or 0 for a negative one."""
+        if self._t >= self.length:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be 0 or 1, got {action!r}")
+        reward = 1.0 if int(action) == int(self._sign > 0) else 0.0
+        self._t += 1
+        return self._draw(), reward, False, self._t >= self.length, {}
 
 
 if "lrpg/LavaCorridor-v0" not in gym.registry:
