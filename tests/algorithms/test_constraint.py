@@ -87,11 +87,7 @@ def test_the_bound_holds_at_two_tolerances_and_breaks_with_lambda_frozen(algo: s
     strict, strict_returns = train(algo, tolerance=0.05, eta=1.0)
     loose, loose_returns = train(algo, tolerance=0.3, eta=1.0)
     frozen, frozen_returns = train(algo, tolerance=0.05, eta=0.0)
-    for model, returns, tolerance in (
-        (strict, strict_returns, 0.05),
-        (loose, loose_returns, 0.3),
-        (frozen, frozen_returns, 0.05),
-    ):
+    for model in (strict, loose, frozen):
         assert model.lexicographic_state.k1_hat == pytest.approx(10.0, abs=0.3)  # J* = 10
     bound = {tol: (1 - tol) * 10.0 for tol in (0.05, 0.3)}
     assert strict_returns.late_mean() >= bound[0.05] - 0.3
