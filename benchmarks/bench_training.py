@@ -90,11 +90,11 @@ def ppo_group(seed: int) -> list[Entry]:
     no_warmup = {"warmup_fraction": 0.0}
     bound = PAPER_UNIFORM_BOUNDS["LavaGap"]
 
-    def lrppo(target: Literal["paper", "clean"], joint: bool = True) -> Any:
+    def lrppo(gradient: Literal["clean", "disturbed"], joint: bool = True) -> Any:
         model = LRPPO(
             "MlpPolicy",
             _env(LAVAGAP, hp, seed),
-            robustness=KT(design_kernel(LAVAGAP, "uniform"), target=target),
+            robustness=KT(design_kernel(LAVAGAP, "uniform"), gradient=gradient),
             lexicographic=no_warmup,
             **common,
         )
@@ -104,10 +104,14 @@ def ppo_group(seed: int) -> list[Entry]:
 
     return [
         Entry("PPO", lambda: PPO("MlpPolicy", _env(LAVAGAP, hp, seed), **common)),
-        Entry("LRPPO(K_T^u)", lambda: lrppo("paper"), baseline="PPO"),
-        Entry("LRPPO(K_T^u, clean)", lambda: lrppo("clean"), baseline="PPO"),
-        Entry("LRPPO(K_T^u), 2 passes", lambda: lrppo("paper", joint=False), baseline="PPO"),
-        Entry("LRPPO(K_T^u, clean), 2 passes", lambda: lrppo("clean", joint=False), baseline="PPO"),
+        Entry("LRPPO(K_T^u)", lambda: lrppo("clean"), baseline="PPO"),
+        Entry("LRPPO(K_T^u, disturbed)", lambda: lrppo("disturbed"), baseline="PPO"),
+        Entry("LRPPO(K_T^u), 2 passes", lambda: lrppo("clean", joint=False), baseline="PPO"),
+        Entry(
+            "LRPPO(K_T^u, disturbed), 2 passes",
+            lambda: lrppo("disturbed", joint=False),
+            baseline="PPO",
+        ),
         Entry(
             "SAPPO(kappa=1)",
             lambda: SAPPO(
@@ -274,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--models",
         help="'|'-separated subset of the models to time (their baselines are always timed), "
-        'e.g. "LRPPO(K_T^u)|LRPPO(K_T^u, clean)" (the names contain commas)',
+        'e.g. "LRPPO(K_T^u)|LRPPO(K_T^u, disturbed)" (the names contain commas)',
     )
     parser.add_argument("--quick", action="store_true", help="fewer steps: a smoke run")
     parser.add_argument("--seed", type=int, default=0)

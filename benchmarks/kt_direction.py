@@ -46,7 +46,7 @@ def run(method: str, seed: int, steps: int) -> dict[str, float]:
             env,
             seed=seed,
             device="cpu",
-            robustness=KT(UniformNoise(BOUND), target=method),
+            robustness=KT(UniformNoise(BOUND), gradient=method),
             **SETTINGS,
         )
     model.learn(steps)
@@ -65,13 +65,13 @@ def main() -> None:
     print(f"LavaCorridor, PPO, {args.steps} steps, U[-{BOUND}, {BOUND}]; seeds {seeds}")
     print("| method | clean return | return under noise | K_T (fixed noisy batch) |")
     print("|---|---|---|---|")
-    for method in ("vanilla", "paper", "clean"):
+    for method in ("vanilla", "clean", "disturbed"):
         results = [run(method, seed, args.steps) for seed in seeds]
         cells = [
             " / ".join(f"{r[key]:.2f}" if key != "k_t" else f"{r[key]:.3f}" for r in results)
             for key in ("clean", "noisy", "k_t")
         ]
-        label = "PPO" if method == "vanilla" else f'LR-PPO, target="{method}"'
+        label = "PPO" if method == "vanilla" else f'LR-PPO, gradient="{method}"'
         print(f"| {label} | " + " | ".join(cells) + " |")
 
 
