@@ -59,7 +59,7 @@ def test_unknown_preset_and_bad_seed():
         ValueError, match=r"preset='fast' is unknown; expected one of \['paper', 'quick'\]"
     ):
         resolve_run_config("ppo", LAVAGAP, 0, "fast")
-    with pytest.raises(ValueError, match="seed must be a non-negative integer, got -1"):
+    with pytest.raises(ValueError, match=r"seed must be an integer in \[0, \d+\], got -1"):
         resolve_run_config("ppo", LAVAGAP, -1, "quick")
 
 

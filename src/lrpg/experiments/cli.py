@@ -14,19 +14,36 @@ from typing import Any
 
 
 def _seeds(text: str) -> list[int]:
-    """``0-2`` -> [0, 1, 2]; ``0,3,7`` -> [0, 3, 7]."""
+    """``0-2`` -> [0, 1, 2]; ``0,3,7`` -> [0, 3, 7]; anything else is a ``ValueError`` that
+    names ``--seeds``."""
     seeds: list[int] = []
     for part in text.split(","):
-        if "-" in part:
-            low, high = part.split("-", 1)
-            seeds.extend(range(int(low), int(high) + 1))
-        elif part:
-            seeds.append(int(part))
+        part = part.strip()
+        try:
+            if "-" in part:
+                low, high = (int(bound) for bound in part.split("-", 1))
+                if low > high:
+                    raise ValueError(f"the range {part!r} is empty (its first seed is larger)")
+                seeds.extend(range(low, high + 1))
+            elif part:
+                seeds.append(int(part))
+        except ValueError as error:
+            reason = str(error) if "range" in str(error) else f"{part!r} is not an integer"
+            raise ValueError(
+                f"--seeds {text!r}: {reason}; expected integers >= 0 and ranges LOW-HIGH "
+                "separated by commas (e.g. 0-9 or 0,3,7)"
+            ) from None
+    if not seeds:
+        raise ValueError(f"--seeds {text!r} names no seed (e.g. 0-9 or 0,3,7)")
     return seeds
 
 
-def _names(text: str) -> list[str]:
-    return [name for name in text.split(",") if name]
+def _names(text: str, option: str = "--methods") -> list[str]:
+    """A comma-separated list; one that names nothing is a ``ValueError`` naming ``option``."""
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    if not names:
+        raise ValueError(f"{option} {text!r} names nothing; expected comma-separated names")
+    return names
 
 
 def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
@@ -70,9 +87,9 @@ def _sweep(args: argparse.Namespace) -> int:
 
     spec = SweepSpec(
         preset=args.preset,
-        methods=_names(args.methods) if args.methods else [],
-        envs=_names(args.envs) if args.envs else [],
-        seeds=_seeds(args.seeds) if args.seeds else [],
+        methods=_names(args.methods, "--methods") if args.methods is not None else [],
+        envs=_names(args.envs, "--envs") if args.envs is not None else [],
+        seeds=_seeds(args.seeds) if args.seeds is not None else [],
         overrides=args.overrides,
     )
     results = run_sweep(

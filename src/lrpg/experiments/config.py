@@ -16,7 +16,8 @@ names it, before anything is written to disk.
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterable, Mapping, Sequence
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import cache
 from importlib import resources
 from typing import Any
@@ -229,10 +230,173 @@ def validate_run_config(config: Mapping[str, Any]) -> None:
     _check_section(config["noise"], NOISE_TYPES, "noise")
     _check_section(config["protocol"], PROTOCOL_TYPES, "protocol")
     validate_conditions(config["protocol"]["conditions"])
-    for key in ("n_episodes", "n_envs", "attack_steps"):
-        if config["protocol"][key] < 1:
-            raise ValueError(f"protocol: {key!r} must be >= 1, got {config['protocol'][key]!r}")
     spec.validate_options(config["method_options"])
+    validate_ranges(config)
+
+
+# ----------------------------------------------------------------------------------------------
+# ranges: every value SB3, torch or the protocol would refuse later, refused here by name
+# ----------------------------------------------------------------------------------------------
+#: seeds (numpy's, SB3's) are 32-bit: the run's seed and every environment seed derived from it
+SEED_LIMIT = 2**32
+
+#: most parallel environments a run may ask for (each is a separate simulator in this process)
+MAX_N_ENVS = 1024
+
+#: the largest run seed: environment i of a run is seeded ``seed + i``, a 32-bit seed
+MAX_SEED = SEED_LIMIT - 1 - MAX_N_ENVS
+
+#: the policy names SB3's PPO, A2C and SAC accept
+POLICY_NAMES: tuple[str, ...] = ("MlpPolicy", "CnnPolicy", "MultiInputPolicy")
+
+
+def _in(low: float, high: float) -> tuple[str, Callable[[float], bool]]:
+    return f"a finite number in [{low:g}, {high:g}]", lambda v: low <= v <= high
+
+
+_POSITIVE = ("a finite number > 0", lambda v: v > 0)
+_NONNEGATIVE = ("a finite number >= 0", lambda v: v >= 0)
+_AT_LEAST_1 = ("an integer >= 1", lambda v: v >= 1)
+
+#: hyperparameter -> (the allowed range in words, the check); None values (where the type
+#: allows them) are not checked, nor are strings (SAC's "auto" settings are checked below)
+HYPERPARAM_RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
+    "learning_rate": _POSITIVE,
+    "gamma": _in(0, 1),
+    "gae_lambda": _in(0, 1),
+    "clip_range": _POSITIVE,
+    "clip_range_vf": _POSITIVE,
+    "ent_coef": _NONNEGATIVE,
+    "vf_coef": _NONNEGATIVE,
+    "max_grad_norm": _POSITIVE,
+    "target_kl": _POSITIVE,
+    "rms_prop_eps": _POSITIVE,
+    "tau": ("a finite number in (0, 1]", lambda v: 0 < v <= 1),
+    "n_envs": (f"an integer in [1, {MAX_N_ENVS}]", lambda v: 1 <= v <= MAX_N_ENVS),
+    "n_timesteps": _AT_LEAST_1,
+    "n_steps": _AT_LEAST_1,
+    "batch_size": _AT_LEAST_1,
+    "n_epochs": _AT_LEAST_1,
+    "stats_window_size": _AT_LEAST_1,
+    "buffer_size": _AT_LEAST_1,
+    "target_update_interval": _AT_LEAST_1,
+    "learning_starts": ("an integer >= 0", lambda v: v >= 0),
+    "gradient_steps": (
+        "an integer >= 1, or -1 (one per environment step)",
+        lambda v: v >= 1 or v == -1,
+    ),
+    "sde_sample_freq": ("an integer >= -1", lambda v: v >= -1),
+}
+
+#: devices a run may name (the experiments train on one torch device)
+DEVICE_PATTERN = r"cpu|auto|cuda(:\d+)?|mps"
+
+
+def _check_range(value: Any, allowed: tuple[str, Callable[[float], bool]], where: str) -> None:
+    text, ok = allowed
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return  # types are checked elsewhere
+    if not math.isfinite(value) or not ok(value):
+        raise ValueError(f"{where} must be {text}, got {value!r}")
+
+
+def _check_layers(value: Any, where: str) -> None:
+    if not isinstance(value, list) or not all(
+        isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in value
+    ):
+        raise ValueError(f"{where} must be a list of layer widths (integers >= 1), got {value!r}")
+
+
+def validate_ranges(config: Mapping[str, Any]) -> None:
+    """Refuse values outside what SB3, torch and the protocol accept, naming the key and the
+    allowed range (the types are already checked)."""
+    import re
+
+    seed = config["seed"]
+    hyperparams = config["hyperparams"]
+    where = f"hyperparams of {config['algo']} on {config['env_id']}"
+    for key, allowed in HYPERPARAM_RANGES.items():
+        if key in hyperparams:
+            _check_range(hyperparams[key], allowed, f"{where}: {key!r}")
+    if not 0 <= seed <= MAX_SEED:
+        raise ValueError(
+            f"seed must be an integer in [0, {MAX_SEED}] (the environments get the 32-bit "
+            f"seeds seed + i), got {seed!r}"
+        )
+    if hyperparams.get("policy", "MlpPolicy") not in POLICY_NAMES:
+        raise ValueError(
+            f"{where}: 'policy' must be one of {list(POLICY_NAMES)}, got {hyperparams['policy']!r}"
+        )
+    device = hyperparams.get("device", "cpu")
+    if not re.fullmatch(DEVICE_PATTERN, device):
+        raise ValueError(f"{where}: 'device' must match {DEVICE_PATTERN!r}, got {device!r}")
+    for key in ("ent_coef", "target_entropy"):
+        value = hyperparams.get(key)
+        if isinstance(value, str) and not re.fullmatch(r"auto(_\d+(\.\d*)?(e-?\d+)?)?", value):
+            raise ValueError(
+                f"{where}: {key!r} must be a number or 'auto'/'auto_<x>', got {value!r}"
+            )
+    if isinstance(hyperparams.get("ent_coef"), str) and config["algo"] != "sac":
+        raise ValueError(f"{where}: 'ent_coef' must be a number, got {hyperparams['ent_coef']!r}")
+    train_freq = hyperparams.get("train_freq", 1)
+    if not (
+        (isinstance(train_freq, int) and not isinstance(train_freq, bool) and train_freq >= 1)
+        or (
+            isinstance(train_freq, list)
+            and len(train_freq) == 2
+            and isinstance(train_freq[0], int)
+            and train_freq[0] >= 1
+            and train_freq[1] in ("step", "episode")
+        )
+    ):
+        raise ValueError(
+            f"{where}: 'train_freq' must be an integer >= 1 or [n, 'step'|'episode'], "
+            f"got {train_freq!r}"
+        )
+    policy_kwargs = hyperparams.get("policy_kwargs", {})
+    if "net_arch" in policy_kwargs:
+        arch, arch_where = policy_kwargs["net_arch"], f"{where}: policy_kwargs.net_arch"
+        if isinstance(arch, dict):
+            for key, layers in arch.items():
+                if key not in ("pi", "vf", "qf"):
+                    raise ValueError(f"{arch_where}: unknown key {key!r}; expected pi, vf or qf")
+                _check_layers(layers, f"{arch_where}.{key}")
+        else:
+            _check_layers(arch, arch_where)
+    if "log_std_init" in policy_kwargs:
+        _check_range(
+            policy_kwargs["log_std_init"],
+            ("a finite number", lambda v: True),
+            f"{where}: policy_kwargs.log_std_init",
+        )
+    for key, value in config["noise"].items():
+        _check_range(value, _POSITIVE, f"noise.{key}")
+    _validate_protocol_ranges(config["protocol"])
+
+
+def _validate_protocol_ranges(protocol: Mapping[str, Any]) -> None:
+    from lrpg.disturbances.attacks import METHODS, NORMS
+
+    for key in ("n_episodes", "n_envs", "attack_steps"):
+        if protocol[key] < 1:
+            raise ValueError(f"protocol: {key!r} must be >= 1, got {protocol[key]!r}")
+    if not 0 <= protocol["episode_seed"] <= SEED_LIMIT - 1 - protocol["n_episodes"]:
+        raise ValueError(
+            f"protocol.episode_seed must be an integer in [0, 2**32 - 1 - n_episodes] (episode i "
+            f"is seeded episode_seed + i), got {protocol['episode_seed']!r}"
+        )
+    if not 0 <= protocol["noise_seed"] < SEED_LIMIT:
+        raise ValueError(
+            f"protocol.noise_seed must be an integer in [0, 2**32 - 1], got {protocol['noise_seed']!r}"
+        )
+    if protocol["attack_norm"] not in NORMS:
+        raise ValueError(
+            f"protocol.attack_norm must be one of {list(NORMS)}, got {protocol['attack_norm']!r}"
+        )
+    if protocol["attack_method"] not in METHODS:
+        raise ValueError(
+            f"protocol.attack_method must be one of {list(METHODS)}, got {protocol['attack_method']!r}"
+        )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -264,6 +428,11 @@ def parse_override(text: str) -> tuple[str | None, list[str], Any]:
         raise ValueError(f"override {text!r} has an empty key")
     if path[0] not in OVERRIDE_SECTIONS:
         path = ["hyperparams", *path]
+    elif len(path) == 1:
+        raise ValueError(
+            f"override {text!r} would replace the whole {path[0]!r} section; set one key "
+            f"instead, e.g. {path[0]}.KEY=VALUE"
+        )
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError as error:
@@ -314,8 +483,8 @@ def resolve_run_config(
             f"env {env_id!r} has no entry in configs/{spec.algo}.yaml (method {method!r}); "
             f"known environments for {spec.algo}: {sorted(table)}"
         )
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
     chosen = get_preset(preset)
     hyperparams = table[env_id]
     validate_hyperparams(hyperparams, spec.algo, f"configs/{spec.algo}.yaml: {env_id}")
@@ -379,7 +548,11 @@ def validate_sweep(methods: Sequence[str], envs: Sequence[str], seeds: Sequence[
     if not seeds:
         raise ValueError("seeds must not be empty")
     for seed in seeds:
-        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-            raise ValueError(f"seeds must be non-negative integers, got {seed!r}")
+        if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+            raise ValueError(f"seeds must be integers in [0, {MAX_SEED}], got {seed!r}")
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be distinct, got {list(seeds)}")
+    for name, values in (("methods", methods), ("envs", envs)):
+        repeated = sorted({value for value in values if list(values).count(value) > 1})
+        if repeated:
+            raise ValueError(f"{name} lists {repeated} more than once: {list(values)}")

@@ -82,8 +82,8 @@ def attack_eps(name: str) -> float:
         eps = float(text)
     except ValueError:
         raise ValueError(f"condition {name!r}: {text!r} is not a number") from None
-    if eps <= 0:
-        raise ValueError(f"condition {name!r}: eps must be > 0, got {eps}")
+    if not eps > 0 or eps == float("inf"):
+        raise ValueError(f"condition {name!r}: eps must be a finite number > 0, got {eps}")
     return eps
 
 

@@ -77,8 +77,11 @@ def run_name(method: str, env_id: str, seed: int) -> str:
 
 def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
     """``(run name, resolved run config)`` for every run of a resolved spec; all configs are
-    validated here, before anything is written."""
-    return [
+    validated here, before anything is written, and each (method, environment) is built once
+    as a dry run (:func:`~lrpg.experiments.train.check_buildable`)."""
+    from lrpg.experiments.train import check_buildable
+
+    planned = [
         (
             run_name(method, env_id, seed),
             resolve_run_config(method, env_id, seed, spec.preset, spec.overrides),
@@ -87,6 +90,12 @@ def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
         for method in spec.methods
         for seed in spec.seeds
     ]
+    built: set[tuple[str, str]] = set()
+    for _, config in planned:
+        if (config["method"], config["env_id"]) not in built:  # seeds build alike
+            check_buildable(config)
+            built.add((config["method"], config["env_id"]))
+    return planned
 
 
 def prepare_sweep_dir(

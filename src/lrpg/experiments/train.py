@@ -34,7 +34,7 @@ from lrpg.experiments.rundir import (
 )
 
 #: hyperparameters that configure the run, not the SB3 constructor
-RUN_KEYS: tuple[str, ...] = ("policy", "n_envs", "n_timesteps", "normalize")
+RUN_KEYS: tuple[str, ...] = ("policy", "n_envs", "n_timesteps", "normalize", "device")
 
 
 def _resolve_class(name: str, kind: str) -> type:
@@ -92,10 +92,15 @@ def make_train_env(config: Mapping[str, Any], run_path: str | os.PathLike[str] |
 
 
 def build_model(
-    config: Mapping[str, Any], env: Any, tensorboard_log: str | None = None, verbose: int = 0
+    config: Mapping[str, Any],
+    env: Any,
+    tensorboard_log: str | None = None,
+    verbose: int = 0,
+    device: str | None = None,
 ) -> Any:
     """Instantiate the run's algorithm on ``env`` (the table's hyperparameters, the method's
-    robustness settings, the run's seed)."""
+    robustness settings, the run's seed) on ``device`` (default: ``hyperparams.device`` or
+    ``cpu``)."""
     spec = get_method(config["method"])
     cls = spec.algorithm_class()
     return cls(
@@ -104,10 +109,56 @@ def build_model(
         seed=config["seed"],
         verbose=verbose,
         tensorboard_log=tensorboard_log,
-        device="cpu",
+        device=device or config["hyperparams"].get("device", "cpu"),
         **sb3_kwargs(config),
         **spec.algorithm_kwargs(config["method_options"], config["noise"]),
     )
+
+
+def check_buildable(config: Mapping[str, Any]) -> None:
+    """Validate ``config`` and build everything a run builds from it, writing nothing: the
+    algorithm on its training environment, the optimizer's arguments, the evaluation kernels
+    and attacks. A value only SB3 or torch would refuse is refused here, before a run directory
+    exists, with the run and the error named.
+
+    :raises ValueError: the first problem.
+    """
+    import inspect
+
+    import torch
+
+    from lrpg.experiments.config import validate_run_config
+    from lrpg.experiments.protocol import build_perturbation
+
+    validate_run_config(config)
+    where = f"{config['method']} on {config['env_id']}"
+    policy_kwargs = policy_kwargs_from_config(config["hyperparams"].get("policy_kwargs", {}))
+    optimizer = policy_kwargs.get("optimizer_class", torch.optim.Adam)
+    accepted = set(inspect.signature(optimizer.__init__).parameters) - {"self", "params"}
+    unknown = set(policy_kwargs.get("optimizer_kwargs", {})) - accepted
+    if unknown:
+        raise ValueError(
+            f"{where}: policy_kwargs.optimizer_kwargs: {sorted(unknown)} are not arguments of "
+            f"{optimizer.__name__}; expected a subset of {sorted(accepted)}"
+        )
+    device = config["hyperparams"].get("device", "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"{where}: 'device' is {device!r} but torch sees no CUDA device")
+    for name in config["protocol"]["conditions"]:
+        try:
+            build_perturbation(name, config["noise"], config["protocol"])
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{where}: protocol.conditions: {name!r}: {error}") from None
+    env = make_train_env(config, None)
+    try:
+        build_model(config, env, device="cpu")
+    except Exception as error:
+        raise ValueError(
+            f"{where}: the config does not build ({type(error).__name__}: {error}); nothing "
+            "was written"
+        ) from None
+    finally:
+        env.close()
 
 
 def trained_files(config: Mapping[str, Any]) -> tuple[str, ...]:
@@ -200,6 +251,8 @@ def execute_run(
     :func:`load_model`).
     """
     run = RunDir(run_path)
+    if run.state == "new":
+        check_buildable(config)  # before the run directory exists
     with run.locked():
         return _execute_locked(config, run, progress, trust)
 
