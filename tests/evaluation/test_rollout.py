@@ -237,3 +237,31 @@ def test_finished_slots_are_not_simulated_and_sub_envs_are_restored(cartpole_ppo
         cartpole_ppo, DummyVecEnv([make_cartpole] * 4), UniformNoise(0.1), n_episodes=6, seed=0
     )
     np.testing.assert_array_equal(result.returns, again.returns)
+
+
+class InfAfter(NaNAfter):
+    """Returns an infinite observation from the third step on."""
+
+    def step(self, action):
+        obs, *rest = self.env.step(action)
+        self.t += 1
+        if self.t >= 3:
+            obs = np.full_like(obs, np.inf)
+        return (obs, *rest)
+
+
+def test_infinite_observations_and_wrong_shapes_are_refused_by_name(cartpole_ppo) -> None:
+    from lrpg.evaluation import evaluate_protocol
+
+    with pytest.raises(ValueError, match="observation .*contains an infinite value"):
+        evaluate(cartpole_ppo, lambda: InfAfter(make_cartpole()), n_episodes=1)
+    with pytest.raises(ValueError, match="contains an infinite value"):
+        evaluate_protocol(
+            cartpole_ppo,
+            lambda n: DummyVecEnv([lambda: InfAfter(make_cartpole())] * n),
+            {"clean": None},
+            n_episodes=1,
+        )
+    wrong = lambda: gym.make("MountainCar-v0")  # noqa: E731 - 2 observations, not 4
+    with pytest.raises(ValueError, match=r"observations have shape \(2,\).*built for \(4,\)"):
+        evaluate(cartpole_ppo, wrong, n_episodes=1)

@@ -28,6 +28,7 @@ from lrpg.disturbances.base import Perturbation, check_nonnegative_int, check_po
 from lrpg.evaluation.rollout import (
     EvaluationResult,
     _check_finite,
+    _check_spaces,
     _frozen_normalization,
     _Pausable,
     _pausable_slots,
@@ -162,6 +163,7 @@ def evaluate_protocol(
     returns = np.zeros((n_conditions, n_episodes))
     lengths = np.zeros((n_conditions, n_episodes), dtype=np.int64)
     try:
+        _check_spaces(model, venv)
         with (
             _frozen_normalization(venv),
             _pausable_slots(venv) as slots,

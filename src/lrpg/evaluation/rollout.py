@@ -134,12 +134,26 @@ def _frozen_normalization(venv: VecEnv) -> Iterator[None]:
 
 
 def _check_finite(obs: Any, what: str) -> None:
+    """Refuse observations holding NaN or an infinity (``what`` says where they came from)."""
     values = obs.values() if isinstance(obs, dict) else (obs,)
     for value in values:
         array = value.detach().cpu().numpy() if isinstance(value, torch.Tensor) else value
         array = np.asarray(array)
-        if np.issubdtype(array.dtype, np.floating) and np.isnan(array).any():
-            raise ValueError(f"{what} contains NaN; evaluation refuses to act on it")
+        if np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
+            kind = "NaN" if np.isnan(array).any() else "an infinite value"
+            raise ValueError(f"{what} contains {kind}; evaluation refuses to act on it")
+
+
+def _check_spaces(model: Any, venv: VecEnv) -> None:
+    """Refuse an environment whose observations do not have the shape the model was built for
+    (instead of a broadcast error from inside the policy)."""
+    expected = getattr(getattr(model, "observation_space", None), "shape", None)
+    given = getattr(venv.observation_space, "shape", None)
+    if expected is not None and given is not None and tuple(expected) != tuple(given):
+        raise ValueError(
+            f"the environment's observations have shape {tuple(given)}, but the model was "
+            f"built for {tuple(expected)}; evaluate it on the environment it was trained on"
+        )
 
 
 class _Pausable(gym.Wrapper):
@@ -295,7 +309,8 @@ def evaluate(
         ``min(n_episodes, 16)``).
     :param perturbation_seed: seed of the disturbance's stream (default ``seed``).
     :param progress_bar: show a tqdm bar over episodes.
-    :raises ValueError: on bad arguments and on observations containing NaN.
+    :raises ValueError: on bad arguments, an environment whose observations do not have the
+        model's shape, and observations containing NaN or an infinity.
     """
     n_episodes = check_positive_int("n_episodes", n_episodes)
     seed = check_nonnegative_int("seed", seed)
@@ -305,6 +320,7 @@ def evaluate(
     returns = np.zeros(n_episodes, dtype=np.float64)
     lengths = np.zeros(n_episodes, dtype=np.int64)
     try:
+        _check_spaces(model, venv)
         with (
             _frozen_normalization(venv),
             _pausable_slots(venv) as slots,

@@ -46,6 +46,10 @@ def _names(text: str, option: str = "--methods") -> list[str]:
     return names
 
 
+#: the exit code after Ctrl-C (128 + SIGINT, as shells report it)
+EXIT_INTERRUPTED = 130
+
+
 def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
     def wrapped(args: argparse.Namespace) -> int:
         try:
@@ -53,6 +57,13 @@ def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Name
         except ValueError as error:
             print(f"error: {error}", file=sys.stderr)
             return 2
+        except KeyboardInterrupt:
+            print(
+                "interrupted: no further run was started; finished runs are kept and the "
+                "interrupted ones are redone when the same command is run again",
+                file=sys.stderr,
+            )
+            return EXIT_INTERRUPTED
 
     return wrapped
 
@@ -84,6 +95,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _sweep(args: argparse.Namespace) -> int:
     from lrpg.experiments.runner import SweepSpec, run_sweep
+    from lrpg.experiments.tolerances import parse_tolerances
 
     spec = SweepSpec(
         preset=args.preset,
@@ -91,6 +103,7 @@ def _sweep(args: argparse.Namespace) -> int:
         envs=_names(args.envs, "--envs") if args.envs is not None else [],
         seeds=_seeds(args.seeds) if args.seeds is not None else [],
         overrides=args.overrides,
+        tolerances=parse_tolerances(args.tolerances) if args.tolerances is not None else [],
     )
     results = run_sweep(
         args.out,
@@ -159,6 +172,11 @@ def register(subparsers: Any) -> None:
     )
     sweep.add_argument("--envs", help="comma-separated environment ids (default: the preset's)")
     sweep.add_argument("--seeds", help="e.g. 0-9 or 0,1,2 (default: the preset's)")
+    sweep.add_argument(
+        "--tolerances",
+        help="e.g. 0.01,0.05,0.3: each lexicographic method (lr_*) runs once per tolerance "
+        "(method_options.lexicographic.tolerance), named <method>-tol<t>; others run once",
+    )
     sweep.add_argument("--backend", choices=("local", "ray"), default="local")
     sweep.add_argument(
         "--workers", type=int, default=None, help="parallel runs (default: CPU cores)"

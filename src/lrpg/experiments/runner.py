@@ -1,7 +1,9 @@
 """Sweeps: methods x environments x seeds, run in parallel and resumable.
 
 A sweep directory holds ``sweep.yaml`` (what was asked: preset, methods, environments, seeds,
-overrides) and one run directory per run, named ``<env>__<method>__s<seed>``. Starting a sweep
+overrides, tolerances) and one run directory per run, named ``<env>__<method>__s<seed>`` (with
+the tolerance axis, ``<env>__<method>-tol<tolerance>__s<seed>`` for the lexicographic methods:
+:mod:`~lrpg.experiments.tolerances`). Starting a sweep
 again in the same directory resumes it: finished runs are skipped, trained ones only evaluated,
 interrupted ones archived and restarted. A directory that holds a *different* sweep is refused
 (nothing is touched) unless ``allow_changes=True``; then the old ``sweep.yaml`` is kept as
@@ -29,6 +31,12 @@ from lrpg.experiments.config import (
     validate_sweep,
 )
 from lrpg.experiments.rundir import RunDir, atomic_write_yaml, diff_keys, read_yaml
+from lrpg.experiments.tolerances import (
+    check_no_tolerance_override,
+    run_variants,
+    validate_tolerances,
+    with_tolerance,
+)
 
 SWEEP_FILE = "sweep.yaml"
 SUPERSEDED_DIR = "_superseded"
@@ -43,6 +51,8 @@ class SweepSpec:
     envs: list[str] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     overrides: list[str] = field(default_factory=list)
+    #: the tolerance axis: each lexicographic method runs once per tolerance (empty: no axis)
+    tolerances: list[float] = field(default_factory=list)
 
     def resolved(self) -> SweepSpec:
         """This spec with the preset's defaults filled in and ``sa_ppo`` expanded."""
@@ -55,8 +65,11 @@ class SweepSpec:
             envs=list(self.envs or preset.get("envs", [])),
             seeds=list(self.seeds or preset.get("seeds", [])),
             overrides=list(self.overrides),
+            tolerances=validate_tolerances(self.tolerances),
         )
         validate_sweep(spec.methods, spec.envs, spec.seeds)
+        if spec.tolerances:
+            check_no_tolerance_override(spec.overrides)
         return spec
 
     def as_dict(self) -> dict[str, Any]:
@@ -66,13 +79,16 @@ class SweepSpec:
             "envs": list(self.envs),
             "seeds": list(self.seeds),
             "overrides": list(self.overrides),
+            # only with the axis, so that sweeps without it keep their sweep.yaml
+            **({"tolerances": list(self.tolerances)} if self.tolerances else {}),
         }
 
 
 def run_name(method: str, env_id: str, seed: int) -> str:
     """The run directory's name, ``<env>__<method>__s<seed>`` (CleanRL-style, no timestamp so
-    that a restarted sweep finds its runs)."""
-    return f"{env_id}__{method}__s{seed}"
+    that a restarted sweep finds its runs); a ``/`` of a namespaced id (``lrpg/SignMatch-v0``)
+    becomes ``-``, and ``method`` may be a tolerance variant (``lr_ppo_ku-tol0.05``)."""
+    return f"{env_id.replace('/', '-')}__{method}__s{seed}"
 
 
 def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
@@ -83,11 +99,12 @@ def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
 
     planned = [
         (
-            run_name(method, env_id, seed),
-            resolve_run_config(method, env_id, seed, spec.preset, spec.overrides),
+            run_name(variant, env_id, seed),
+            _resolve_variant(method, env_id, seed, spec, tolerance),
         )
         for env_id in spec.envs
         for method in spec.methods
+        for variant, tolerance in run_variants(method, spec.tolerances)
         for seed in spec.seeds
     ]
     built: set[tuple[str, str]] = set()
@@ -96,6 +113,14 @@ def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
             check_buildable(config)
             built.add((config["method"], config["env_id"]))
     return planned
+
+
+def _resolve_variant(
+    method: str, env_id: str, seed: int, spec: SweepSpec, tolerance: float | None
+) -> dict[str, Any]:
+    """The run config of one run; with ``tolerance``, its lexicographic tolerance set."""
+    config = resolve_run_config(method, env_id, seed, spec.preset, spec.overrides)
+    return config if tolerance is None else with_tolerance(config, tolerance)
 
 
 def prepare_sweep_dir(
@@ -233,15 +258,44 @@ def _run_local(
             for path, config in pending:
                 results.append(_finish(_run_job(config, path, False), bar, on_result))
             return results
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=workers, mp_context=get_context("spawn"), initializer=_ignore_sigint
+        )
+        try:
             futures = {pool.submit(_run_job, config, path, False) for path, config in pending}
             while futures:
                 finished, futures = wait(futures, return_when=FIRST_COMPLETED)
                 for future in finished:
                     results.append(_finish(future.result(), bar, on_result))
+        except KeyboardInterrupt:
+            _stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
     finally:
         bar.close()
     return results
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the sweep process, which stops them (:func:`_stop_pool`)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Ctrl-C: start no queued run and stop the running ones at once.
+
+    Their run directories are left without ``TRAINED`` (or ``DONE``) and their locks are released
+    by the kernel, so running the sweep again archives and redoes exactly those runs. The
+    executor has no public way to stop busy workers, hence its process table.
+    """
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)
 
 
 def _run_ray(
@@ -268,9 +322,14 @@ def _run_ray(
     try:
         remote_job = ray.remote(num_cpus=1)(_run_job)
         refs = [remote_job.remote(dict(config), path, False) for path, config in pending]
-        while refs:
-            ready, refs = ray.wait(refs, num_returns=1)
-            results.append(_finish(ray.get(ready[0]), bar, on_result))
+        try:
+            while refs:
+                ready, refs = ray.wait(refs, num_returns=1)
+                results.append(_finish(ray.get(ready[0]), bar, on_result))
+        except KeyboardInterrupt:
+            for ref in refs:  # queued runs never start; running ones are stopped
+                ray.cancel(ref, force=True)
+            raise
     finally:
         bar.close()
         if started_here:

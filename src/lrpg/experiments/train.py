@@ -77,18 +77,32 @@ def sb3_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
 
 def make_train_env(config: Mapping[str, Any], run_path: str | os.PathLike[str] | None) -> Any:
     """The training environment: ``n_envs`` copies seeded from the run's seed, with Monitor
-    CSVs under ``monitor/`` and VecNormalize when the config asks for it."""
+    CSVs under ``monitor/`` and VecNormalize when the config asks for it.
+
+    The environments' own observations pass SB3's ``VecCheckNan`` (below VecNormalize, whose
+    clipping would hide an infinity): a NaN or infinite observation stops training with an
+    error that says it came from the environment, not deep inside the policy's distribution.
+    """
+    from stable_baselines3.common.vec_env import VecCheckNan, VecNormalize
+
     from lrpg.envs import make_vec_env
 
     hyperparams = config["hyperparams"]
     monitor_dir = None if run_path is None else str(Path(run_path) / MONITOR_DIR)
-    return make_vec_env(
-        config["env_id"],
-        n_envs=hyperparams.get("n_envs", 1),
-        seed=config["seed"],
-        normalize=hyperparams.get("normalize", False),
-        monitor_dir=monitor_dir,
+    venv = VecCheckNan(
+        make_vec_env(
+            config["env_id"],
+            n_envs=hyperparams.get("n_envs", 1),
+            seed=config["seed"],
+            monitor_dir=monitor_dir,
+        ),
+        raise_exception=True,
+        check_inf=True,
     )
+    normalize = hyperparams.get("normalize", False)
+    if normalize:
+        venv = VecNormalize(venv, **(normalize if isinstance(normalize, dict) else {}))
+    return venv
 
 
 def build_model(
