@@ -79,6 +79,8 @@ def resolve_env_id(env_id: str) -> tuple[str, dict[str, Any]]:
         return gym_id, dict(kwargs)
     if is_minigrid(env_id):
         import minigrid  # noqa: F401  (registers the MiniGrid ids)
+    if env_id.startswith("lrpg/"):
+        import lrpg.toy_envs  # noqa: F401  (registers lrpg/LavaCorridor-v0, lrpg/SignMatch-v0)
     if env_id not in gym.registry:
         known = ", ".join(PAPER_ENV_IDS)
         raise ValueError(

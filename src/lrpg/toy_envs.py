@@ -140,7 +140,7 @@ class LavaCorridor(gym.Env[np.ndarray, np.int64]):
         return "\n".join("".join(row) for row in grid)
 
 
-class SignMatch(gym.Env[np.ndarray, np.int64]):
+class SignMatch(gym.Env[np.ndarray, Any]):
     """Guess the sign: the observation is ``+1`` or ``-1``, action 1 (resp. 0) earns reward 1.
 
     Each step draws a new sign uniformly; an episode lasts ``length`` steps, so the optimal
@@ -149,20 +149,32 @@ class SignMatch(gym.Env[np.ndarray, np.int64]):
     ``(b + 1) / (2b)`` only, so a policy invariant to the noise (small K_T) must ignore the
     observation and lose return: the utility-robustness trade-off in its simplest form.
 
+    With ``continuous=True`` the action is a number ``a`` in ``[-1, 1]`` and the reward
+    ``(1 + a * sign) / 2``: the same optimum (``a = sign``, ``J* = length``) and the same value of
+    every constant action (``length / 2``), for SAC and Gaussian PPO.
+
     >>> env = SignMatch(length=3)
     >>> obs, _ = env.reset(seed=0)
     >>> reward = env.step(int(obs[0] > 0))[1]
     >>> reward
     1.0
+    >>> env = SignMatch(length=3, continuous=True)
+    >>> obs, _ = env.reset(seed=0)
+    >>> env.step(np.array([0.0], dtype=np.float32))[1]  # a constant action earns 1/2
+    0.5
 
     :param length: steps per episode (>= 1).
+    :param continuous: a ``Box(-1, 1, (1,))`` action instead of ``Discrete(2)``.
     """
 
-    def __init__(self, length: int = 10) -> None:
+    def __init__(self, length: int = 10, continuous: bool = False) -> None:
         if not isinstance(length, int) or isinstance(length, bool) or length < 1:
             raise ValueError(f"length must be an integer >= 1, got {length!r}")
         self.length = length
-        self.action_space = spaces.Discrete(2)
+        self.continuous = bool(continuous)
+        self.action_space: spaces.Space = (
+            spaces.Box(-1.0, 1.0, (1,), np.float32) if continuous else spaces.Discrete(2)
+        )
         self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._sign = 1.0
         self._t = 0
@@ -180,15 +192,23 @@ class SignMatch(gym.Env[np.ndarray, np.int64]):
         return self._draw(), {}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Reward 1 when ``action`` is 1 for a positive sign or 0 for a negative one."""
+        """Reward 1 for the right sign (discrete), ``(1 + a * sign) / 2`` (continuous)."""
         if self._t >= self.length:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        if not self.action_space.contains(action):
-            raise ValueError(f"action must be 0 or 1, got {action!r}")
-        reward = 1.0 if int(action) == int(self._sign > 0) else 0.0
+        if self.continuous:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            if a.shape != (1,) or not np.isfinite(a[0]) or abs(a[0]) > 1.0 + 1e-6:
+                raise ValueError(f"action must be one number in [-1, 1], got {action!r}")
+            reward = float((1.0 + a[0] * self._sign) / 2.0)
+        else:
+            if not self.action_space.contains(action):
+                raise ValueError(f"action must be 0 or 1, got {action!r}")
+            reward = 1.0 if int(action) == int(self._sign > 0) else 0.0
         self._t += 1
         return self._draw(), reward, False, self._t >= self.length, {}
 
 
 if "lrpg/LavaCorridor-v0" not in gym.registry:
     gym.register(id="lrpg/LavaCorridor-v0", entry_point="lrpg.toy_envs:LavaCorridor")
+if "lrpg/SignMatch-v0" not in gym.registry:
+    gym.register(id="lrpg/SignMatch-v0", entry_point="lrpg.toy_envs:SignMatch")

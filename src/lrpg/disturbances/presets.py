@@ -29,6 +29,13 @@ PAPER_GAUSSIAN_STD: float = 0.5
 #: Radii of the KL attack T_adv^eps (Appendix C, Table 4; L2 ball).
 PAPER_ADVERSARIAL_EPS: tuple[float, ...] = (0.5, 1.0, 2.0)
 
+#: Kernel sizes of the toy probe tasks of :mod:`lrpg.toy_envs` (not the paper's): gymnasium id ->
+#: (Linf bound b of T~^u, standard deviation of T~^g). SignMatch's observation is +-1: noise of
+#: bound 3 (std 1.5) swamps the sign, so robustness costs return there.
+TOY_KERNELS: dict[str, tuple[float, float]] = {
+    "lrpg/SignMatch-v0": (3.0, 1.5),
+}
+
 #: Families whose protocol includes the adversarial rows (the paper attacks MiniGrid only).
 ADVERSARIAL_FAMILIES: frozenset[str] = frozenset({"LavaGap", "Dynamic-Obstacles", "LavaCrossing"})
 
@@ -44,13 +51,21 @@ def env_family(env_id: str) -> str:
     return matches[0]
 
 
+def kernel_sizes(env_id: str) -> tuple[float, float]:
+    """``(uniform bound b, Gaussian std)`` for ``env_id``: the paper's (Appendix C), or
+    :data:`TOY_KERNELS`' for a toy task."""
+    if env_id in TOY_KERNELS:
+        return TOY_KERNELS[env_id]
+    return PAPER_UNIFORM_BOUNDS[env_family(env_id)], PAPER_GAUSSIAN_STD
+
+
 def design_kernel(env_id: str, kind: str = "uniform") -> Perturbation:
     """The training kernel T~ for ``env_id``: ``"uniform"`` (T~^u) or ``"gaussian"`` (T~^g)."""
+    bound, std = kernel_sizes(env_id)  # validates the id
     if kind == "uniform":
-        return UniformNoise(PAPER_UNIFORM_BOUNDS[env_family(env_id)])
+        return UniformNoise(bound)
     if kind == "gaussian":
-        env_family(env_id)  # validates the id
-        return GaussianNoise(PAPER_GAUSSIAN_STD)
+        return GaussianNoise(std)
     raise ValueError(f"kind must be 'uniform' or 'gaussian', got {kind!r}")
 
 
@@ -67,7 +82,7 @@ def evaluation_protocol(
     :param adversarial: include the attack rows; None follows the paper (MiniGrid only).
     :param attack_kwargs: extra arguments for :class:`KLAttack` (``norm``, ``steps``, ...).
     """
-    family = env_family(env_id)
+    family = None if env_id in TOY_KERNELS else env_family(env_id)
     protocol: dict[str, Perturbation | None] = {
         "clean": None,
         "T1": design_kernel(env_id, "uniform"),

@@ -105,13 +105,12 @@ def validate_conditions(conditions: Any) -> None:
 
 
 def paper_noise(env_id: str) -> dict[str, float]:
-    """The paper's kernel sizes for ``env_id`` (uniform bound b, Gaussian std; Appendix C)."""
-    from lrpg.disturbances.presets import PAPER_GAUSSIAN_STD, PAPER_UNIFORM_BOUNDS, env_family
+    """The paper's kernel sizes for ``env_id`` (uniform bound b, Gaussian std; Appendix C), or
+    a toy task's (:data:`lrpg.disturbances.presets.TOY_KERNELS`)."""
+    from lrpg.disturbances.presets import kernel_sizes
 
-    return {
-        "uniform_bound": PAPER_UNIFORM_BOUNDS[env_family(env_id)],
-        "gaussian_std": PAPER_GAUSSIAN_STD,
-    }
+    bound, std = kernel_sizes(env_id)
+    return {"uniform_bound": bound, "gaussian_std": std}
 
 
 def paper_conditions(env_id: str) -> list[str]:

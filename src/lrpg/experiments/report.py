@@ -13,7 +13,11 @@ Statistics per table entry (environment, method, condition), over the agents (se
   with a 95% stratified-bootstrap interval over agents (rliable).
 
 SA-PPO is trained with several kappas; as in Appendix C its column holds, per environment and
-condition, the kappa with the best median (the chosen kappa is kept in the CSV).
+condition, the kappa with the best median (the chosen kappa is kept in the CSV). Runs of a
+tolerance sweep (``lrpg sweep --tolerances``) are the variants ``<method>-tol<t>`` of their
+method: the paper's tables keep, like SA-PPO's kappas, the best variant per entry, and the
+trade-off table and plot (:func:`tradeoff_table`, :func:`plot_tradeoff`) show every tolerance
+against the vanilla method of the family.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import pandas as pd
 from lrpg.experiments.methods import COLUMN_LABELS, TABLE_COLUMNS, get_method
 from lrpg.experiments.protocol import attack_eps, condition_label
 from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_save, atomic_write_text
+from lrpg.experiments.tolerances import run_tolerance, variant_name
 
 ENTRY_KEYS = ("env_id", "column", "condition")
 
@@ -85,7 +90,15 @@ ENV_SHORT = {
     "MountainCarContinuous-v0": "MountainCar",
     "LunarLanderContinuous": "LunarLander",
     "BipedalWalker-v3": "BipedalWalker",
+    "lrpg/SignMatch-v0": "SignMatch",
+    "lrpg/LavaCorridor-v0": "LavaCorridor",
 }
+
+
+def env_stem(env_id: str) -> str:
+    """The short name of an environment in file names (``lrpg/SignMatch-v0`` -> ``SignMatch``;
+    an unknown namespaced id keeps its name with ``/`` as ``-``)."""
+    return ENV_SHORT.get(env_id, env_id).replace("/", "-")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -106,12 +119,16 @@ def find_runs(sweep_dirs: Iterable[str | os.PathLike[str]]) -> list[RunDir]:
 
 def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
     """One row per evaluation episode: env_id, method, column, algo, seed, condition,
-    episode, return, length."""
+    episode, return, length, tolerance.
+
+    ``tolerance`` is the lexicographic tolerance the run's config sets explicitly (NaN when it
+    sets none); such a run's ``method`` is its variant, ``<method>-tol<t>``."""
     rows: list[dict[str, Any]] = []
     for run in runs:
         evaluation = run.read_evaluation()
         info = evaluation["run"]
         column = get_method(info["method"]).column
+        tolerance = run_tolerance(run.read_config()) if run.config_path.exists() else None
         for condition, data in evaluation["conditions"].items():
             for episode, (ret, length) in enumerate(
                 zip(data["returns"], data["lengths"], strict=True)
@@ -119,7 +136,7 @@ def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
                 rows.append(
                     {
                         "env_id": info["env_id"],
-                        "method": info["method"],
+                        "method": variant_name(info["method"], tolerance),
                         "column": column,
                         "algo": info["algo"],
                         "seed": info["seed"],
@@ -127,6 +144,7 @@ def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
                         "episode": episode,
                         "return": float(ret),
                         "length": int(length),
+                        "tolerance": float("nan") if tolerance is None else tolerance,
                     }
                 )
     columns = [
@@ -139,6 +157,7 @@ def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
         "episode",
         "return",
         "length",
+        "tolerance",
     ]
     return pd.DataFrame(rows, columns=columns)
 
@@ -175,8 +194,14 @@ def _interval(
 
 
 def summarize(episodes: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
-    """One row per (env_id, method, condition) with the module docstring's statistics."""
+    """One row per (env_id, method, condition) with the module docstring's statistics, and
+    the method's ``tolerance`` (NaN without one)."""
     scores = agent_scores(episodes)
+    tolerances = (
+        episodes.groupby(["env_id", "method"])["tolerance"].first()
+        if "tolerance" in episodes
+        else pd.Series(dtype=float)
+    )
     clean = scores[scores["condition"] == "clean"].set_index(["env_id", "method", "seed"])["score"]
     rows: list[dict[str, Any]] = []
     for (env_id, method, condition), group in scores.groupby(
@@ -205,6 +230,7 @@ def summarize(episodes: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.Dat
             )
         else:
             row["regret"] = row["regret_low"] = row["regret_high"] = float("nan")
+        row["tolerance"] = float(tolerances.get((env_id, method), float("nan")))
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -368,6 +394,124 @@ def render_details(entries: pd.DataFrame) -> str:
 
 
 # ----------------------------------------------------------------------------------------------
+# the utility-robustness trade-off of a tolerance sweep
+# ----------------------------------------------------------------------------------------------
+#: the trade-off table's per-method statistics of the clean condition (summary column names)
+_CLEAN_STATS = ("n_agents", "median", "std", "iqm", "iqm_low", "iqm_high")
+
+
+def tradeoff_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """The trade-off of each environment whose runs hold two tolerances or more for one method.
+
+    One row per method variant: first the family's vanilla method (``ppo``, ``a2c`` or ``sac``;
+    tolerance NaN) when it was run, then each lexicographic variant by column and tolerance.
+    Columns: ``env_id, method, column, algo, role`` (``vanilla`` or ``lexicographic``),
+    ``tolerance``, the clean condition's ``n_agents, median, std, iqm, iqm_low, iqm_high``
+    (utility) and, per perturbed condition ``c``, ``rho_<c>, rho_<c>_low, rho_<c>_high`` (the
+    robustness regret and its interval, :func:`summarize`). Empty without such runs.
+    """
+    if summary.empty or "tolerance" not in summary:
+        return pd.DataFrame()
+    swept = summary[summary["tolerance"].notna()]
+    counts = swept.groupby(["env_id", "column"])["tolerance"].nunique()
+    groups = counts[counts >= 2].index
+    rows: list[dict[str, Any]] = []
+    for env_id in sorted({env for env, _ in groups}):
+        env_rows = summary[summary["env_id"] == env_id]
+        columns = sorted(column for env, column in groups if env == env_id)
+        algos = sorted(swept[swept["column"].isin(columns)]["algo"].unique())
+        vanilla = [TABLE_COLUMNS[algo][0] for algo in algos]
+        chosen = env_rows[
+            (env_rows["method"].isin(vanilla) & env_rows["tolerance"].isna())
+            | (env_rows["column"].isin(columns) & env_rows["tolerance"].notna())
+        ]
+        conditions = sorted(
+            (c for c in chosen["condition"].unique() if c != "clean"), key=_condition_rank
+        )
+        for method, group in chosen.groupby("method", sort=False):
+            by_condition = group.set_index("condition")
+            if "clean" not in by_condition.index:
+                continue
+            first = group.iloc[0]
+            row: dict[str, Any] = {
+                "env_id": env_id,
+                "method": method,
+                "column": first["column"],
+                "algo": first["algo"],
+                "role": "lexicographic" if pd.notna(first["tolerance"]) else "vanilla",
+                "tolerance": float(first["tolerance"]),
+            }
+            row.update({key: by_condition.loc["clean", key] for key in _CLEAN_STATS})
+            for condition in conditions:
+                for suffix in ("", "_low", "_high"):
+                    row[f"rho_{condition}{suffix}"] = (
+                        float(by_condition.loc[condition, f"regret{suffix}"])
+                        if condition in by_condition.index
+                        else float("nan")
+                    )
+            rows.append(row)
+    if not rows:
+        return pd.DataFrame()
+    table = pd.DataFrame(rows)
+    table["n_agents"] = table["n_agents"].astype(int)
+    order = table.assign(vanilla_first=table["role"] != "vanilla").sort_values(
+        ["env_id", "vanilla_first", "column", "tolerance"], kind="stable"
+    )
+    return order.drop(columns="vanilla_first").reset_index(drop=True)
+
+
+def tradeoff_conditions(table: pd.DataFrame) -> list[str]:
+    """The perturbed conditions of a :func:`tradeoff_table`, in the tables' order."""
+    names = [c[len("rho_") :] for c in table.columns if c.startswith("rho_")]
+    return [c for c in names if not c.endswith(("_low", "_high"))]
+
+
+def _interval_text(point: float, low: float, high: float) -> str:
+    return "–" if np.isnan(point) else f"{point:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def render_tradeoff(table: pd.DataFrame, fmt: str) -> str | None:
+    """A :func:`tradeoff_table` as Markdown (``md``, one section per environment) or CSV
+    (``csv``, the table itself); None when it is empty."""
+    if table.empty:
+        return None
+    if fmt == "csv":
+        return table.to_csv(index=False)
+    if fmt != "md":
+        raise ValueError(f"fmt={fmt!r} is unknown; expected 'md' or 'csv'")
+    lines = [
+        "**The utility-robustness trade-off** (clean return: median ± std across agents and "
+        "IQM [95% CI]; rho = clean return - return under the condition, mean [95% CI])",
+        "",
+    ]
+    for env_id, env_table in table.groupby("env_id", sort=False):
+        conditions = [
+            c for c in tradeoff_conditions(env_table) if env_table[f"rho_{c}"].notna().any()
+        ]
+        rho_headers = "".join(f" rho {condition_label(c)} [95% CI] |" for c in conditions)
+        lines += [
+            f"*{ENV_SHORT.get(env_id, env_id)}*",
+            "",
+            "| method | tolerance | n | clean return (median ± std) | clean IQM [95% CI] |"
+            + rho_headers,
+            "|---|---:|---:|---:|---:|" + "---:|" * len(conditions),
+        ]
+        for r in env_table.to_dict("records"):
+            tolerance = "–" if np.isnan(r["tolerance"]) else f"{r['tolerance']:g}"
+            label = COLUMN_LABELS[r["column"]][0]
+            rhos = "".join(
+                " " + _interval_text(r[f"rho_{c}"], r[f"rho_{c}_low"], r[f"rho_{c}_high"]) + " |"
+                for c in conditions
+            )
+            lines.append(
+                f"| {label} | {tolerance} | {r['n_agents']} | {r['median']:.3f} ± {r['std']:.3f} "
+                f"| {_interval_text(r['iqm'], r['iqm_low'], r['iqm_high'])} |{rhos}"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
 # plots
 # ----------------------------------------------------------------------------------------------
 def learning_curves(runs: Sequence[RunDir]) -> pd.DataFrame:
@@ -433,7 +577,7 @@ def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> 
         ax.set_title(ENV_SHORT.get(env_id, env_id))
         ax.legend(fontsize="small")
         fig.tight_layout()
-        path = out / f"learning_{ENV_SHORT.get(env_id, env_id)}.png"
+        path = out / f"learning_{env_stem(env_id)}.png"
         atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
         plt.close(fig)
         written.append(path)
@@ -480,7 +624,65 @@ def plot_utility_robustness(entries: pd.DataFrame, out: Path) -> list[Path]:
         axes[0][-1].legend(fontsize="x-small")
         fig.suptitle(ENV_SHORT.get(env_id, env_id))
         fig.tight_layout()
-        path = out / f"utility_robustness_{ENV_SHORT.get(env_id, env_id)}.png"
+        path = out / f"utility_robustness_{env_stem(env_id)}.png"
+        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def plot_tradeoff(table: pd.DataFrame, out: Path) -> list[Path]:
+    """One PNG per environment of a :func:`tradeoff_table`: against the tolerance (x), the clean
+    return (IQM with its 95% interval; the first panel) and the regret rho under each perturbed
+    condition (one panel each, mean with its 95% interval), one line per lexicographic method;
+    the vanilla method is a dashed horizontal line with its interval as a band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for env_id, env_table in table.groupby("env_id", sort=False):
+        conditions = [
+            c for c in tradeoff_conditions(env_table) if env_table[f"rho_{c}"].notna().any()
+        ]
+        panels = [("iqm", "clean return (IQM)")] + [
+            (f"rho_{c}", f"rho under {condition_label(c)}") for c in conditions
+        ]
+        fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 3.2), squeeze=False)
+        swept = env_table[env_table["role"] == "lexicographic"]
+        tolerances = sorted(swept["tolerance"].unique())
+        for ax, (key, title) in zip(axes[0], panels, strict=True):
+            low, high = f"{key}_low", f"{key}_high"  # iqm_low, rho_T1_low, ...
+            for row in env_table[env_table["role"] == "vanilla"].to_dict("records"):
+                label = f"{COLUMN_LABELS[row['column']][0]} (vanilla)"
+                ax.axhline(row[key], color="0.3", linestyle="--", label=label)
+                ax.axhspan(row[low], row[high], color="0.5", alpha=0.2)
+            for i, (method, group) in enumerate(swept.groupby("column", sort=True)):
+                group = group.sort_values("tolerance")
+                x = group["tolerance"].to_numpy()
+                y = group[key].to_numpy()
+                err = np.stack([y - group[low].to_numpy(), group[high].to_numpy() - y])
+                ax.errorbar(
+                    x,
+                    y,
+                    yerr=err,
+                    fmt="o-",
+                    capsize=3,
+                    color=f"C{i % 10}",
+                    label=COLUMN_LABELS[method][0],
+                )
+            if tolerances and min(tolerances) > 0:
+                ax.set_xscale("log")
+            ax.set_xticks(tolerances)
+            ax.set_xticklabels([f"{t:g}" for t in tolerances])
+            ax.minorticks_off()
+            ax.set_xlabel("tolerance")
+            ax.set_title(title)
+        axes[0][0].legend(fontsize="x-small")
+        fig.suptitle(f"{ENV_SHORT.get(env_id, env_id)}: utility-robustness trade-off")
+        fig.tight_layout()
+        path = out / f"tradeoff_{env_stem(env_id)}.png"
         atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
         plt.close(fig)
         written.append(path)
@@ -502,7 +704,8 @@ def build_report(
 
     Files: ``summary.csv`` (every statistic of every method), ``entries.csv`` (one row per table
     entry), ``<table>.md/.tex/.csv`` per layout with data, ``report.md`` (all tables and the
-    details), ``learning_<env>.png``, ``utility_robustness_<env>.png``.
+    details), ``learning_<env>.png``, ``utility_robustness_<env>.png`` and, for a tolerance
+    sweep, ``tradeoff.md/.csv`` and ``tradeoff_<env>.png`` (:func:`tradeoff_table`).
 
     :returns: ``{"markdown": report text, "files": [paths], "n_runs": int}``.
     """
@@ -534,6 +737,13 @@ def build_report(
                 write(f"{layout.name}.{fmt}", text)
                 if fmt == "md":
                     sections.append(text)
+    tradeoff = tradeoff_table(summary)
+    for fmt in ("md", "csv"):
+        text = render_tradeoff(tradeoff, fmt)
+        if text is not None:
+            write(f"tradeoff.{fmt}", text)
+            if fmt == "md":
+                sections.append(text)
     sections += [
         "**Details** (median ± std across agents; IQM and rho with 95% bootstrap CIs)\n",
         render_details(entries),
@@ -543,6 +753,8 @@ def build_report(
     if plots:
         files += plot_learning_curves(learning_curves(runs), out_dir)
         files += plot_utility_robustness(entries, out_dir)
+        if not tradeoff.empty:
+            files += plot_tradeoff(tradeoff, out_dir)
     atomic_write_text(
         out_dir / "runs.json", json.dumps(sorted(str(r.path) for r in runs), indent=2)
     )

@@ -120,3 +120,16 @@ BipedalWalker-v3:
   policy_kwargs:
     net_arch: [64, 64]
     activation_fn: ReLU
+
+# Toy probe task (not the paper's): lrpg.toy_envs.SignMatch, the task of
+# tests/algorithms/test_constraint.py, with its settings (SB3's MLP policy, 30k steps).
+lrpg/SignMatch-v0:
+  policy: MlpPolicy
+  n_envs: 8
+  n_timesteps: 30000
+  n_steps: 32
+  batch_size: 64
+  n_epochs: 4
+  learning_rate: 0.003
+  stats_window_size: 20
+  normalize: false

@@ -34,3 +34,25 @@ quick:
       MiniGrid-LavaGapS6-v0: {n_timesteps: 100000}
   method_options:
     sa_ppo: {attack_steps: 2}
+
+tradeoff-toy:
+  description: >-
+    The utility-robustness trade-off on the toy probe task lrpg/SignMatch-v0 (J* = 10, a
+    constant policy gets 5; noise bound 3, std 1.5, which swamps the sign): PPO and LR-PPO(K_T^u)
+    with a strong robust term (beta1 0.05, beta2 1; K_T's gradient through pi(x), eq. 7, as in
+    tests/algorithms/test_constraint.py), 30k steps, 2 agents per method, 50 evaluation
+    episodes under clean, T1 and T2 with the *stochastic* policy (the one the constraint bounds:
+    the argmax of any policy that leans towards the sign earns the full return, so a
+    deterministic evaluation hides the trade-off). Give the tolerances on the command line:
+    lrpg sweep --preset tradeoff-toy --tolerances 0.02,0.1,0.3 --out runs/tradeoff-toy
+  methods: [ppo, lr_ppo_ku]
+  envs: [lrpg/SignMatch-v0]
+  seeds: [0, 1]
+  protocol:
+    n_episodes: 50
+    deterministic: false
+    conditions: [clean, T1, T2]
+  method_options:
+    lr_ppo_ku:
+      lexicographic: {beta1: 0.05, beta2: 1.0}
+      kt_gradient: clean
