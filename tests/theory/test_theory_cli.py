@@ -35,6 +35,11 @@ def test_lrpg_theory_prints_every_table(capsys: pytest.CaptureFixture[str]) -> N
         assert title in output
     rows = _rows(output)
     assert len(rows["optimal pi*"]) == 5 and len(rows["tabular LRPG"]) == 5
+    # the oracle beside LRPG in every table, and LRPG solves Problem 1: same K_T (4 decimals)
+    assert len(rows["Problem 1 oracle"]) == 5
+    for lrpg_row, oracle_row in zip(rows["tabular LRPG"], rows["Problem 1 oracle"], strict=True):
+        assert lrpg_row[3] == oracle_row[3]
+    assert output.count("LRPG - oracle: K_T") == 5
     # Example 2's policy: J = 50, rho = 0, max|D| = 5, only in Pi_0
     assert rows["Example 2 pi"] == [
         ["50.0000", "0.0000", "5.0000", "0.2500", "no", "no", "no", "yes"]
@@ -45,10 +50,11 @@ def test_lrpg_theory_prints_every_table(capsys: pytest.CaptureFixture[str]) -> N
     assert r2[1] == "15.0000" and r2[-1] == "no"
     # the uniform policy is constant, hence in every set (Theorem 1)
     assert all(row[4:] == ["yes"] * 4 for row in rows["uniform (constant)"])
-    # conflicting actions (4th table): pi* not robust; LRPG within epsilon = 0.1 and robust-er
+    # conflicting actions (4th table): pi* not robust; with epsilon = 0.1 the constant policy
+    # (J = 9.95, rho = 0) is feasible, and LRPG finds it as the oracle does
     optimal, lrpg = rows["optimal pi*"][3], rows["tabular LRPG"][3]
     assert optimal[:2] == ["10.0000", "0.0500"]
-    assert lrpg[:2] == ["9.9600", "0.0100"]
+    assert lrpg[:2] == ["9.9500", "0.0000"] == rows["Problem 1 oracle"][3][:2]
     # random DOMDP with 2 kernel blocks: the fixed point E pi* is in Pi_T but not constant
     assert rows["fixed point E pi*"][4][4:] == ["no", "yes", "yes", "yes"]
     assert "dim fixed points of T = 2" in output

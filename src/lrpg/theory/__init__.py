@@ -16,6 +16,7 @@ linear solves. Example::
 from lrpg.theory import examples
 from lrpg.theory.domdp import DOMDP, check_kernel, check_policy
 from lrpg.theory.planning import optimal_policy, optimal_value
+from lrpg.theory.problem1 import Problem1Solution, solve_problem1
 from lrpg.theory.sets import (
     Membership,
     classify,
@@ -30,6 +31,8 @@ from lrpg.theory.tabular_lrpg import (
     FixedPointIterationResult,
     LRPGResult,
     kt_pseudo_gradient,
+    kt_true_gradient,
+    multiplier_step,
     policy_gradient,
     project_simplex,
     robbins_monro,
@@ -54,6 +57,7 @@ __all__ = [
     "LRPGResult",
     "Membership",
     "PolicyValues",
+    "Problem1Solution",
     "check_kernel",
     "check_policy",
     "classify",
@@ -69,6 +73,8 @@ __all__ = [
     "is_kappa_robust",
     "k_t",
     "kt_pseudo_gradient",
+    "kt_true_gradient",
+    "multiplier_step",
     "noise_disadvantage",
     "occupancy",
     "optimal_policy",
@@ -77,6 +83,7 @@ __all__ = [
     "project_simplex",
     "robbins_monro",
     "robustness_regret",
+    "solve_problem1",
     "stationary_distribution",
     "stochastic_fixed_point_iteration",
     "tabular_lrpg",

@@ -2,14 +2,17 @@
 
 Prints one table per DOMDP (Appendix A's examples, a DOMDP whose optimal policy is not robust,
 and a random DOMDP chosen by ``--seed --states --actions``). Rows are policies (optimal,
-uniform constant, a fixed point of ``<., T>``, the tabular LRPG result); columns are ``J``,
-``rho``, ``max |D|``, ``K_T`` and membership in ``Pi-bar``, ``Pi_T``, ``Pi_D`` and ``Pi_0``.
+uniform constant, a fixed point of ``<., T>``, the tabular LRPG result and the exact solution
+of Problem 1 by direct constrained optimisation, the oracle LRPG must match); columns are
+``J``, ``rho``, ``max |D|``, ``K_T`` and membership in ``Pi-bar``, ``Pi_T``, ``Pi_D`` and
+``Pi_0``.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,6 +22,7 @@ from rich.table import Table
 from lrpg.theory import examples
 from lrpg.theory.domdp import DOMDP, FloatArray
 from lrpg.theory.planning import optimal_policy, optimal_value
+from lrpg.theory.problem1 import Problem1Solution, solve_problem1
 from lrpg.theory.sets import classify, fixed_point_dimension, fixed_point_projection
 from lrpg.theory.tabular_lrpg import tabular_lrpg
 
@@ -47,7 +51,7 @@ def register(subparsers: Any) -> None:
         default=0.01,
         help="LRPG tolerance relative to |J*| (epsilon = tolerance * |J*|)",
     )
-    parser.add_argument("--iterations", type=_positive, default=1500, help="LRPG iterations")
+    parser.add_argument("--iterations", type=_positive, default=2000, help="LRPG iterations")
     parser.add_argument(
         "--parameterisation",
         choices=("direct", "softmax"),
@@ -101,10 +105,20 @@ def policy_table(
     return table
 
 
+@dataclass(frozen=True)
+class Problem1Rows:
+    """What :func:`standard_policies` computed for one DOMDP, besides the rows."""
+
+    j_star: float
+    epsilon: float
+    lrpg: FloatArray
+    oracle: Problem1Solution
+
+
 def standard_policies(
     mdp: DOMDP, tolerance: float, iterations: int, parameterisation: str = "direct"
-) -> tuple[list[tuple[str, FloatArray]], float, float]:
-    """Optimal, uniform, fixed-point projection of ``pi*`` and LRPG; also ``J*`` and epsilon."""
+) -> tuple[list[tuple[str, FloatArray]], Problem1Rows]:
+    """Optimal, uniform, fixed-point projection of ``pi*``, LRPG and the Problem 1 oracle."""
     pi_star = optimal_policy(mdp)
     j_star = optimal_value(mdp)
     epsilon = tolerance * abs(j_star)
@@ -114,20 +128,26 @@ def standard_policies(
         n_iterations=iterations,
         parameterisation=parameterisation,  # type: ignore[arg-type]
     )
+    oracle = solve_problem1(mdp, epsilon)
     uniform = np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
     policies = [
         ("optimal pi*", pi_star),
         ("uniform (constant)", uniform),
         ("fixed point E pi*", fixed_point_projection(pi_star, mdp.T)),
         ("tabular LRPG", result.policy),
+        ("Problem 1 oracle", oracle.policy),
     ]
-    return policies, j_star, epsilon
+    return policies, Problem1Rows(j_star, epsilon, result.policy, oracle)
 
 
-def _caption(mdp: DOMDP, j_star: float, epsilon: float) -> str:
+def _caption(mdp: DOMDP, rows: Problem1Rows) -> str:
+    lrpg = classify(mdp, rows.lrpg)
     return (
-        f"J* = {j_star:.4f}, LRPG epsilon = {epsilon:.4f}, gamma = {mdp.gamma}, "
-        f"dim fixed points of T = {fixed_point_dimension(mdp.T)}"
+        f"J* = {rows.j_star:.4f}, LRPG epsilon = {rows.epsilon:.4f}, gamma = {mdp.gamma}, "
+        f"dim fixed points of T = {fixed_point_dimension(mdp.T)}\n"
+        f"Problem 1 (min K_T s.t. J >= J* - epsilon): LRPG - oracle: "
+        f"K_T {lrpg.k_t - rows.oracle.K_T:+.1e}, J {lrpg.J - rows.oracle.J:+.1e}; "
+        f"oracle multiplier {rows.oracle.multiplier:.4f}"
     )
 
 
@@ -139,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(
         "[bold]lrpg theory[/bold]: exact values on small DOMDPs. Theorem 1: "
         "Pi-bar ⊆ Pi_T ⊆ Pi_D ⊆ Pi_0 for every row. rho = J(pi) - J(<pi,T>); "
-        "LRPG keeps J >= J* - epsilon (Problem 1).\n"
+        "LRPG keeps J >= J* - epsilon and minimises K_T there (Problem 1), as the oracle does.\n"
     )
     example2_mdp = examples.appendix_a("example2", gamma=args.gamma)
     non_constant = np.array([[0.9, 0.1], [0.3, 0.7]])
@@ -178,11 +198,11 @@ def run(args: argparse.Namespace) -> int:
         ),
     ]
     for title, mdp, extra in cases:
-        policies, j_star, epsilon = standard_policies(
+        policies, rows = standard_policies(
             mdp, args.tolerance, args.iterations, args.parameterisation
         )
         table = policy_table(title, mdp, policies + extra)
-        table.caption = _caption(mdp, j_star, epsilon)
+        table.caption = _caption(mdp, rows)
         console.print(table)
         console.print()
     return 0

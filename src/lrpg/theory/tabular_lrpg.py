@@ -1,21 +1,37 @@
 """Tabular LRPG (Theorem 2): exact lexicographic robust policy gradient on a DOMDP.
 
-Problem 1 asks for the most robust policy among the epsilon-optimal ones. LRPG solves it with
-the PB-LRL scheme of eq. 1 on two objectives:
+Problem 1 asks for the most robust policy among the epsilon-optimal ones::
+
+    minimise K_T~(pi)  subject to  J(pi) >= k1_hat - epsilon      (k1_hat = J*).
+
+LRPG solves it with the PB-LRL scheme of eq. 1 on two objectives:
 
 * ``K1 = J`` with its exact gradient (policy gradient theorem,
   ``dJ / dpi(x, u) = d^pi(x) Q^pi(x, u) / (1 - gamma)``, Sutton et al. 2000; Agarwal et al. 2021);
-* ``K2 = -K_T~`` with the pseudo-gradient of eq. 7,
+* ``K2 = -K_T~`` with, by default, its true gradient (:func:`kt_true_gradient`, through
+  ``<pi, T~>`` and ``mu_pi`` too), or eq. 7's pseudo-gradient
   ``g(x, u) = mu_pi(x) (pi(x, u) - <pi, T~>(x, u))`` (``pi(y)`` and ``mu_pi`` held fixed).
 
-One iteration (eq. 8 and eq. 1, the paper's unnormalised weights)::
+One iteration, in the order of Algorithm 1 (K1 -> lambda -> weights -> step)::
 
-    theta  <- proj_Theta[ theta + lr * ((beta1 + lam * beta2) grad J - beta2 grad' K_T~) ]
-    lam    <- max(0, lam + eta * (k1_hat - epsilon - J(theta)))
+    lam    <- max(0, lam + eta_t * (k1_hat - epsilon - J(theta)))        (eq. 1, multiplier_step)
+    theta  <- proj_Theta[ theta + lr * beta2 * (lam grad J - grad K_T~) ]   (weights="lagrangian")
+    theta  <- proj_Theta[ theta + lr * ((beta1 + lam beta2) grad J - beta2 grad' K_T~) ]
+                                                                         (weights="paper", eq. 8)
 
-so ``lam`` grows while the constraint ``J >= k1_hat - epsilon`` is violated and the utility
-term then dominates. Here ``epsilon`` is an absolute tolerance on ``J`` (Problem 1's
-``Pi*_epsilon`` with ``k1_hat = J*``). Eq. 8 writes ``+ beta2 grad K'``: ascent on ``K2 = -K_T~``.
+The default, ``weights="lagrangian"``, is the Lagrangian of Problem 1: its stationary points
+are Problem 1's KKT points. Eq. 8 as printed keeps the fixed pull ``beta1 grad J``, so its
+multiplier of ``J`` is ``beta1 / beta2 + lam >= 2``; whenever Problem 1's KKT multiplier is
+smaller (0.30 on the DOMDP of ``lrpg theory``) it stops where the constraint is slack, near
+``pi*``. ``beta1`` acts in the default only during ``warmup_iterations`` (Algorithm 1's
+"K1 not converged" phase; 0 by default, since ``k1_hat = J*`` is known exactly). Eq. 7's
+pseudo-gradient is not the gradient of any function, and its fixed point with the constraint
+is not Problem 1's solution either (``docs/theory.md``, "Problem 1, solved exactly").
+Updating ``lam`` first and stepping ``theta`` with the new value (not both at once) is what
+lets constant step sizes converge instead of cycling; ``eta_t = eta / ||grad J(pi_1)||^2``
+(``eta_scale="gradient"``) makes one ``eta`` serve multipliers of any size.
+Here ``epsilon`` is an absolute tolerance on ``J``. Eq. 8 writes ``+ beta2 grad K'``: ascent on
+``K2 = -K_T~``. :func:`lrpg.theory.problem1.solve_problem1` solves the same problem directly.
 
 Two parameterisations: ``"softmax"`` (``pi = softmax(theta)``, ``Theta = R^{X x U}``) and
 ``"direct"`` (``pi = theta``, ``proj_Theta`` is the Euclidean projection of each row onto the
@@ -47,6 +63,13 @@ from lrpg.theory.values import (
 )
 
 Parameterisation = Literal["softmax", "direct"]
+Weights = Literal["lagrangian", "paper"]
+KTGradient = Literal["true", "pseudo"]
+EtaScale = Literal["gradient", "none"]
+
+#: Floor of ``||grad J||^2`` in the ``eta_scale="gradient"`` step size (a ``J`` that does not
+#: depend on the policy has a zero gradient).
+GRADIENT_FLOOR: float = 1e-12
 
 
 def softmax(theta: FloatArray) -> FloatArray:
@@ -83,15 +106,28 @@ def _policy_gradient(mdp: DOMDP, pi: FloatArray) -> FloatArray:
     return visitation[:, None] * _evaluate(mdp, pi).Q / (1.0 - mdp.gamma)
 
 
-def _value_gradient_stationary(mdp: DOMDP, pi: FloatArray) -> tuple[float, FloatArray, FloatArray]:
-    """``J``, ``dJ/dpi`` and ``mu_pi`` from one LU factorisation of ``I - gamma P_pi``."""
+def _objectives(
+    mdp: DOMDP, pi: FloatArray, kernel: FloatArray, exact_kt: bool = True
+) -> tuple[float, FloatArray, float, FloatArray]:
+    """``J``, ``dJ/dpi``, ``K_T~`` and its gradient (true, or eq. 7's) from one pass.
+
+    The one place where both :func:`tabular_lrpg` and :func:`lrpg.theory.problem1.solve_problem1`
+    get the values and gradients of Problem 1's objective and constraint.
+    """
     p_pi = policy_transition(mdp, pi)
     factor = lu_factor(np.eye(mdp.n_states) - mdp.gamma * p_pi)
     V = lu_solve(factor, np.einsum("xu,xu->x", pi, mdp.r))
     visitation = (1.0 - mdp.gamma) * lu_solve(factor, mdp.mu0, trans=1)
     Q = mdp.r + mdp.gamma * np.einsum("xuy,y->xu", mdp.P, V)
-    grad = visitation[:, None] * Q / (1.0 - mdp.gamma)
-    return float(mdp.mu0 @ V), grad, stationary_of_chain(p_pi)
+    grad_j = visitation[:, None] * Q / (1.0 - mdp.gamma)
+    mu = stationary_of_chain(p_pi)
+    if exact_kt:
+        value, grad_k = _kt_value_gradient(mdp, pi, kernel, p_pi, mu)
+    else:
+        residual = pi - kernel @ pi
+        value = 0.5 * float(mu @ np.einsum("xu,xu->x", residual, residual))
+        grad_k = mu[:, None] * residual
+    return float(mdp.mu0 @ V), grad_j, value, grad_k
 
 
 def kt_pseudo_gradient(mdp: DOMDP, pi: ArrayLike, T: ArrayLike | None = None) -> FloatArray:
@@ -105,9 +141,53 @@ def kt_pseudo_gradient(mdp: DOMDP, pi: ArrayLike, T: ArrayLike | None = None) ->
     return _stationary(mdp, pi)[:, None] * (pi - kernel @ pi)
 
 
+def kt_true_gradient(mdp: DOMDP, pi: ArrayLike, T: ArrayLike | None = None) -> FloatArray:
+    """The true gradient of ``K_T`` (eq. 6) with respect to the entries of ``pi``.
+
+    Unlike eq. 7 it differentiates every occurrence of ``pi``: the disturbed policy
+    ``<pi, T>`` (the term ``(I - T)^T (mu_pi * r)`` with ``r = pi - <pi, T>``) and the
+    stationary distribution ``mu_pi`` (``d mu^T = mu^T dP_pi Z`` with the fundamental matrix
+    ``Z = (I - P_pi + 1 mu^T)^-1``, Kemeny & Snell 1960), so that with
+    ``e(x) = 1/2 ||r(x)||^2``::
+
+        dK_T / dpi(x, u) = [(I - T)^T (mu r)](x, u) + mu(x) sum_y P(x, u, y) (Z e)(y).
+
+    Like :func:`policy_gradient` it extends ``K_T`` off the simplex; only its tangent part
+    (row sums removed) is meaningful, and that is all the simplex projection and the softmax
+    use.
+    """
+    pi = check_policy(pi, mdp.n_states, mdp.n_actions)
+    kernel = mdp.T if T is None else check_kernel(T, mdp.n_states)
+    p_pi = policy_transition(mdp, pi)
+    return _kt_value_gradient(mdp, pi, kernel, p_pi, stationary_of_chain(p_pi))[1]
+
+
+def _kt_value_gradient(
+    mdp: DOMDP, pi: FloatArray, kernel: FloatArray, p_pi: FloatArray, mu: FloatArray
+) -> tuple[float, FloatArray]:
+    """``K_T`` and its true gradient (:func:`kt_true_gradient`) given ``P_pi`` and ``mu_pi``."""
+    residual = pi - kernel @ pi
+    half_squares = 0.5 * np.einsum("xu,xu->x", residual, residual)
+    n = mdp.n_states
+    fundamental = np.eye(n) - p_pi + np.outer(np.ones(n), mu)
+    h = np.linalg.solve(fundamental, half_squares)
+    direct = (np.eye(n) - kernel).T @ (mu[:, None] * residual)
+    through_mu = mu[:, None] * np.einsum("xuy,y->xu", mdp.P, h)
+    return float(mu @ half_squares), direct + through_mu
+
+
 def softmax_backward(pi: FloatArray, grad_pi: FloatArray) -> FloatArray:
     """Chain rule through the softmax: ``dF/dtheta(x, v) = pi(x, v) (g(x, v) - <pi(x), g(x)>)``."""
     return pi * (grad_pi - np.einsum("xu,xu->x", pi, grad_pi)[:, None])
+
+
+def multiplier_step(lam: float, violation: float, eta: float) -> float:
+    """Eq. 1's projected ascent step on the Lagrange multiplier: ``max(0, lam + eta * violation)``.
+
+    ``violation = k1_hat - epsilon - K1``: positive while the constraint ``K1 >= k1_hat -
+    epsilon`` is broken (``lam`` grows), negative when it is slack (``lam`` decays to 0).
+    """
+    return max(0.0, float(lam) + float(eta) * float(violation))
 
 
 @dataclass(frozen=True)
@@ -121,6 +201,8 @@ class LRPGResult:
     :ivar lam: Lagrange multiplier per iteration (after its update).
     :ivar k1_hat: the reference value of ``K1`` used in the constraint.
     :ivar epsilon: the tolerance.
+    :ivar weights: ``"lagrangian"`` or ``"paper"`` (eq. 8), see :func:`tabular_lrpg`.
+    :ivar kt_gradient: ``"true"`` or ``"pseudo"`` (eq. 7).
     """
 
     policy: FloatArray
@@ -130,6 +212,14 @@ class LRPGResult:
     lam: FloatArray
     k1_hat: float
     epsilon: float
+    weights: str = "lagrangian"
+    kt_gradient: str = "true"
+
+
+def _squared_norm(grad: FloatArray) -> float:
+    """``||grad - row means||^2`` (the component along the simplex), at least
+    :data:`GRADIENT_FLOOR`."""
+    return max(float(np.sum((grad - grad.mean(axis=1, keepdims=True)) ** 2)), GRADIENT_FLOOR)
 
 
 def _initial_theta(mdp: DOMDP, parameterisation: str, pi0: ArrayLike | None) -> FloatArray:
@@ -148,31 +238,68 @@ def tabular_lrpg(
     epsilon: float,
     *,
     T_design: ArrayLike | None = None,
-    parameterisation: Parameterisation = "softmax",
+    parameterisation: Parameterisation = "direct",
     n_iterations: int = 2000,
-    learning_rate: float = 0.5,
+    learning_rate: float = 0.2,
     beta1: float = 2.0,
     beta2: float = 1.0,
-    eta: float = 1.0,
+    eta: float = 10.0,
     k1_hat: float | None = None,
     pi0: ArrayLike | None = None,
     lam0: float = 0.0,
+    weights: Weights = "lagrangian",
+    kt_gradient: KTGradient = "true",
+    warmup_iterations: int = 0,
+    eta_scale: EtaScale = "gradient",
 ) -> LRPGResult:
-    """Solve Problem 1 with exact LRPG (eq. 8 for ``theta``, eq. 1 for ``lam``).
+    """Solve Problem 1 with exact LRPG (eq. 1 for ``lam``, then the step on ``theta``).
+
+    Each iteration first steps ``lam`` (:func:`multiplier_step` on the violation
+    ``k1_hat - epsilon - J``), then moves ``theta`` along the direction that uses the new
+    ``lam``: ``beta2 (lam grad J - grad K_T~)`` for ``weights="lagrangian"`` (the default,
+    the Lagrangian of Problem 1, whose fixed points are its KKT points), or eq. 8's
+    ``(beta1 + lam beta2) grad J - beta2 grad K_T~`` for ``weights="paper"`` (fixed points
+    where the constraint is slack whenever Problem 1's multiplier is below ``beta1 / beta2``).
+    On the DOMDP of ``lrpg theory`` and on random small DOMDPs the default converges to the
+    solution of :func:`lrpg.theory.problem1.solve_problem1` (``direct``; ``softmax`` only
+    approaches solutions on the boundary of the simplex).
 
     :param mdp: the DOMDP; its reward and transitions define ``J``.
     :param epsilon: absolute tolerance, the constraint is ``J(pi) >= k1_hat - epsilon``.
     :param T_design: design kernel ``T~`` of ``K_T~``; defaults to ``mdp.T``. Section 5 advises
         an irreducible ``T~`` so that ``Pi_T~ = Pi-bar`` is contained in every ``Pi_T``.
-    :param parameterisation: ``"softmax"`` or ``"direct"`` (projected onto the simplex).
-    :param n_iterations: number of exact gradient steps.
-    :param learning_rate: step size on ``theta``.
-    :param beta1: weight of ``K1`` (paper: 2).
+    :param parameterisation: ``"direct"`` (default, ``pi = theta`` projected onto the simplex,
+        Theorem 2's tabular case) or ``"softmax"``. Softmax policy gradient slows down near
+        the boundary of the simplex (Mei et al. 2020), where Problem 1's solution often lies:
+        on the DOMDP of ``lrpg theory`` it is still 2e-3 above the optimal ``K_T~`` after
+        20000 iterations, where ``direct`` is exact after 2000.
+    :param n_iterations: number of exact gradient steps (warm-up included).
+    :param learning_rate: step size on ``theta``. With the true gradient of ``K_T~``, 0.5
+        (the default before the Lagrangian phase) makes the descent on ``K_T~`` itself
+        oscillate on some random DOMDPs.
+    :param beta1: weight of ``K1`` alone: during the warm-up, and throughout with
+        ``weights="paper"`` (paper: 2).
     :param beta2: weight of ``K2`` and of ``lam * K1`` (paper: 1).
-    :param eta: step size of ``lam``.
+    :param eta: step size of ``lam``. With ``eta_scale="gradient"`` (default) the multiplier
+        moves by ``eta_t = eta / ||grad J(pi_1)||^2`` per unit of violation, ``grad J`` with
+        its row means removed (its component along the simplex) and taken once, at the first
+        iteration that steps ``lam``; then ``lam`` and ``learning_rate * lam * grad J`` move
+        ``J`` by about ``learning_rate * eta`` times the violation per step, whatever the units
+        of ``J`` and the size of the multiplier (0.30 on the random DOMDP of ``lrpg theory``,
+        6 on ``conflicting_actions`` at ``epsilon = 0.02``). The linearised alternating update
+        is stable for ``learning_rate * eta`` below about 4 and slow below about 0.2; the
+        default 0.2 * 10 = 2 matched the oracle on 39 small DOMDPs, and ``eta = 20`` cycled on
+        four of them. ``eta_scale="none"`` is eq. 1 with the constant ``eta_t = eta``.
     :param k1_hat: reference ``K1(theta')``; defaults to the exact ``J*``.
     :param pi0: initial policy; defaults to uniform.
     :param lam0: initial Lagrange multiplier (>= 0).
+    :param weights: ``"lagrangian"`` (default) or ``"paper"`` (eq. 8 at every step).
+    :param kt_gradient: ``"true"`` (default, :func:`kt_true_gradient`) or ``"pseudo"``
+        (eq. 7, :func:`kt_pseudo_gradient`, whose fixed point is not Problem 1's).
+    :param warmup_iterations: first iterations that ascend ``beta1 grad J`` alone with ``lam``
+        held (Algorithm 1 while "K1 not converged"); 0 by default since ``k1_hat = J*``.
+    :param eta_scale: ``"gradient"`` (default) or ``"none"`` (``eta`` in units of ``1 / J``),
+        see ``eta``.
     :raises ValueError: on a bad argument, or when an iterate's chain ``P_pi`` has several
         closed classes (Assumption 2 fails, so ``mu_pi`` in eq. 6-7 is not defined).
     """
@@ -183,25 +310,42 @@ def tabular_lrpg(
             raise ValueError(f"{name} = {value}: expected a finite number >= 0")
     if parameterisation not in ("softmax", "direct"):
         raise ValueError(f"parameterisation = {parameterisation!r}: expected 'softmax' or 'direct'")
+    if weights not in ("lagrangian", "paper"):
+        raise ValueError(f"weights = {weights!r}: expected 'lagrangian' or 'paper'")
+    if eta_scale not in ("gradient", "none"):
+        raise ValueError(f"eta_scale = {eta_scale!r}: expected 'gradient' or 'none'")
+    if kt_gradient not in ("true", "pseudo"):
+        raise ValueError(f"kt_gradient = {kt_gradient!r}: expected 'true' or 'pseudo'")
     if n_iterations < 1:
         raise ValueError(f"n_iterations = {n_iterations}: expected at least 1")
+    if not 0 <= warmup_iterations <= n_iterations:
+        raise ValueError(
+            f"warmup_iterations = {warmup_iterations}: expected 0 <= warmup <= n_iterations"
+        )
     kernel = mdp.T if T_design is None else check_kernel(T_design, mdp.n_states, "T_design")
     reference = optimal_value(mdp) if k1_hat is None else float(k1_hat)
     theta = _initial_theta(mdp, parameterisation, pi0)
     lam = float(lam0)
+    step_size: float | None = None  # of lam, fixed at the first step that moves lam
     history = np.zeros((3, n_iterations))
     for step in range(n_iterations):
         pi = softmax(theta) if parameterisation == "softmax" else theta
-        J, grad_j, mu = _value_gradient_stationary(mdp, pi)
-        residual = pi - kernel @ pi
-        grad_k = mu[:, None] * residual
-        direction = (beta1 + lam * beta2) * grad_j - beta2 * grad_k
+        J, grad_j, K, grad_k = _objectives(mdp, pi, kernel, exact_kt=kt_gradient == "true")
+        if step < warmup_iterations:
+            direction = beta1 * grad_j
+        else:
+            if step_size is None:
+                step_size = eta / _squared_norm(grad_j) if eta_scale == "gradient" else eta
+            lam = multiplier_step(lam, reference - epsilon - J, step_size)
+            if weights == "lagrangian":
+                direction = beta2 * (lam * grad_j - grad_k)
+            else:
+                direction = (beta1 + lam * beta2) * grad_j - beta2 * grad_k
         if parameterisation == "softmax":
             theta = theta + learning_rate * softmax_backward(pi, direction)
         else:
             theta = project_simplex(theta + learning_rate * direction)
-        lam = max(0.0, lam + eta * (reference - epsilon - J))
-        history[:, step] = (J, 0.5 * float(mu @ np.einsum("xu,xu->x", residual, residual)), lam)
+        history[:, step] = (J, K, lam)
     policy = softmax(theta) if parameterisation == "softmax" else theta.copy()
     return LRPGResult(
         policy=policy,
@@ -211,6 +355,8 @@ def tabular_lrpg(
         lam=history[2],
         k1_hat=reference,
         epsilon=float(epsilon),
+        weights=weights,
+        kt_gradient=kt_gradient,
     )
 
 
