@@ -13,7 +13,7 @@ $(BIN)/python:
 # torch is installed first and pinned: a bare `torch` requirement would pull a multi-GB CUDA build.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet "torch==2.13.0"
-	$(BIN)/pip install --quiet -e ".[dev,box2d,ray]"
+	$(BIN)/pip install --quiet -e ".[dev,box2d,ray,jax]"
 	touch $(STAMP)
 
 install: $(STAMP)
