@@ -12,8 +12,8 @@ return), near its best value:
 
 This module is the bookkeeping of that scheme and nothing else: pure python, no torch, no
 policy. The algorithms (:mod:`lrpg.algorithms`) feed it K1 estimates and read back the weights
-of the two terms of their loss (eq. 8); :func:`lrpg.theory.tabular_lrpg` uses the same multiplier
-rule (:func:`multiplier_step`) with exact values.
+of the two terms of their loss (eq. 8); the exact solver :func:`lrpg.theory.tabular_lrpg` uses the
+same multiplier rule (:func:`multiplier_step`, defined there) with exact values.
 
 What each quantity is, by default (``docs/algorithms.md`` has the measurements behind it):
 
@@ -55,6 +55,12 @@ import math
 from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
+
+# eq. 1's projected step ``max(0, lam + eta * violation)``: one definition, in the exact tabular
+# solver (the lowest layer), used here too
+from lrpg.theory.tabular_lrpg import multiplier_step
+
+__all__ = ["LexicographicConfig", "LexicographicState", "multiplier_step"]
 
 K1Estimate = Literal["return", "surrogate"]
 Reference = Literal["best", "mean"]
@@ -183,15 +189,6 @@ class LexicographicConfig:
         )
 
 
-def multiplier_step(lam: float, violation: float, eta: float) -> float:
-    """Eq. 1's projected ascent step on the multiplier: ``max(0, lam + eta * violation)``.
-
-    The one rule shared by the deep algorithms (through :class:`LexicographicState`) and the
-    exact tabular solver (:func:`lrpg.theory.tabular_lrpg`).
-    """
-    return max(0.0, lam + eta * violation)
-
-
 @dataclass
 class LexicographicState:
     """Mutable PB-LRL state: the multiplier ``lam``, the reference ``k1_hat`` and recent K1s.
@@ -247,7 +244,7 @@ class LexicographicState:
             self.k1_hat = max(self.k1_hat, smoothed)
 
     def update_multiplier(self, k1: float) -> float:
-        """One step of eq. 1 on lambda against the *current* reference (:func:`multiplier_step`).
+        """One step of eq. 1 on lambda against the *current* reference (``multiplier_step``).
 
         Lambda grows while K1 is below the tolerated level and shrinks back to 0 once it is
         above. With no reference yet, nothing changes. Returns the new lambda.

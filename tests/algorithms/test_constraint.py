@@ -128,3 +128,42 @@ def test_lambda_moves_once_per_applied_optimiser_step_with_target_kl() -> None:
     state = model.lexicographic_state
     assert len(state.history) == len(applied)  # one K1 per applied step
     assert state.n_updates == len(applied) - 1  # the first only sets the reference
+
+
+@pytest.mark.slow
+def test_lr_sac_holds_the_bound_on_the_continuous_probe() -> None:
+    """LR-SAC on ``SignMatch(continuous=True)`` (reward ``(1 + a * sign) / 2``, J* = 10), 4000
+    steps, lambda stepped once per finished episode. Pass bars as above: late mean within 0.3 of
+    the bound with lambda active at 5% and 30%, at least 2 below it with ``eta = 0``. Measured
+    (seed 0): 9.24 (bound 8.97), 6.55 (bound 6.40), 6.33 frozen (bound 8.69)."""
+    from lrpg import LRSAC
+
+    steps = 4000
+    late: dict[tuple[float, float], tuple[float, float]] = {}
+    for tolerance, eta in ((0.05, 1.0), (0.3, 1.0), (0.05, 0.0)):
+        th.set_num_threads(1)
+        env = make_vec_env(SignMatch, n_envs=1, seed=0, env_kwargs={"continuous": True})
+        model = LRSAC(
+            "MlpPolicy",
+            env,
+            learning_rate=3e-3,
+            learning_starts=100,
+            batch_size=64,
+            buffer_size=10_000,
+            seed=0,
+            device="cpu",
+            stats_window_size=10,
+            policy_kwargs={"net_arch": [32, 32]},
+            robustness=KT(UniformNoise(3.0)),
+            lexicographic=dict(beta1=0.05, beta2=1.0, tolerance=tolerance, eta=eta),
+        )
+        returns = EpisodeReturns()
+        model.learn(steps, callback=returns)
+        ends = [r for t, r in returns.ends if t > LATE * steps]
+        bound = (1 - tolerance) * model.lexicographic_state.k1_hat
+        late[(tolerance, eta)] = (float(np.mean(ends)), bound)
+    for key in ((0.05, 1.0), (0.3, 1.0)):
+        mean, bound = late[key]
+        assert mean >= bound - 0.3, (key, mean, bound)
+    mean, bound = late[(0.05, 0.0)]
+    assert mean <= bound - 2.0, (mean, bound)

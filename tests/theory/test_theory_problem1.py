@@ -92,16 +92,19 @@ def test_multiplier_step_is_eq1() -> None:
     assert lam == 0.0
 
 
-def test_multiplier_step_matches_the_deep_state() -> None:
-    """The deep-RL bookkeeping uses the same rule, where it defines one."""
-    deep = getattr(pytest.importorskip("lrpg.lexicographic"), "multiplier_step", None)
-    if deep is None:
-        pytest.skip("lrpg.lexicographic has no multiplier_step")
-    for lam, violation, eta in [(0.0, 0.5, 2.0), (1.0, -0.25, 2.0), (0.5, -1.0, 2.0)]:
-        assert deep(lam, violation, eta) == multiplier_step(lam, violation, eta)
+def test_multiplier_step_is_the_deep_states_rule() -> None:
+    """One definition: the deep-RL bookkeeping steps lambda with this very function."""
+    from lrpg import lexicographic
+
+    assert lexicographic.multiplier_step is multiplier_step
+    state = lexicographic.LexicographicState(
+        lexicographic.LexicographicConfig(eta=2.0, tolerance=0.0, window=1)
+    )
+    state.step(4.0)
+    state.step(3.0)  # violation (4 - 3) / 4 = 0.25
+    assert state.lam == multiplier_step(0.0, 0.25, 2.0) == 0.5
 
 
-@pytest.mark.parametrize("epsilon", [0.0, 0.01, 0.02, 0.04, 0.05, 0.1])
 def test_oracle_by_hand_on_conflicting_actions(epsilon: float) -> None:
     """p = max(1/2, 1 - 10 epsilon), K_T = (p - 1/2)^2, multiplier 20 (p - 1/2) (test module
     docstring of test_theory_tabular_lrpg)."""
