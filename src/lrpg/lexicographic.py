@@ -237,7 +237,9 @@ class LexicographicState:
     def observe_k1(self, k1: float) -> None:
         """Add one K1 estimate to the window and update the reference ``k1_hat`` from it."""
         self.history.append(_finite("k1", k1))
+        # the mean, kept within the window's range (the division may round past it)
         smoothed = math.fsum(self.history) / len(self.history)
+        smoothed = min(max(smoothed, min(self.history)), max(self.history))
         if self.config.reference == "mean" or self.k1_hat is None:
             self.k1_hat = smoothed
         else:

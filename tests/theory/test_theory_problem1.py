@@ -105,6 +105,7 @@ def test_multiplier_step_is_the_deep_states_rule() -> None:
     assert state.lam == multiplier_step(0.0, 0.25, 2.0) == 0.5
 
 
+@pytest.mark.parametrize("epsilon", [0.0, 0.01, 0.02, 0.04, 0.05, 0.1])
 def test_oracle_by_hand_on_conflicting_actions(epsilon: float) -> None:
     """p = max(1/2, 1 - 10 epsilon), K_T = (p - 1/2)^2, multiplier 20 (p - 1/2) (test module
     docstring of test_theory_tabular_lrpg)."""
