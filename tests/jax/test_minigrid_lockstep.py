@@ -110,6 +110,16 @@ def _assert_same(env, state, obs, jobs, where):
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_lockstep(env_id):
+    _lockstep(env_id, STEPS[env_id])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_lockstep_long(env_id):
+    _lockstep(env_id, 50_000, seed_offset=100_000)
+
+
+def _lockstep(env_id: str, n_steps: int, seed_offset: int = 0) -> None:
     env = make_env(env_id)
     jenv = make(env_id)
     dynamic = jenv.layout == "dynamic_obstacles"
@@ -122,15 +132,15 @@ def test_lockstep(env_id):
             return *jstep(jax.random.key(0), state, action), True
 
     observe = jax.jit(jenv.observation)
-    rng = np.random.default_rng(12345)
+    rng = np.random.default_rng(12345 + seed_offset)
     policy = _Policy(rng, env.action_space.n)
     ends: Counter[str] = Counter()
-    seed = 1000 * ENV_IDS.index(env_id)
+    seed = seed_offset + 1000 * ENV_IDS.index(env_id)
     obs, _ = env.reset(seed=seed)
     state = from_minigrid(env)
     _assert_same(env, state, obs, observe(state), f"reset(seed={seed})")
     policy.new_episode()
-    for _ in range(STEPS[env_id]):
+    for _ in range(n_steps):
         base = env.unwrapped
         action = policy(base)
         obs, reward, terminated, truncated, _ = env.step(action)

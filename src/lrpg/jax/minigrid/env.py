@@ -112,7 +112,7 @@ class MiniGridJax:
         """``(state, obs, reward, terminated, truncated)`` after ``action``; ``key`` moves the
         obstacles (unused elsewhere)."""
 
-        def choose(k: int, old, candidates, eligible, n_inside):  # noqa: ANN001
+        def choose(k, old, candidates, eligible, n_inside):  # noqa: ANN001
             return _sample_move(jax.random.fold_in(key, k), old, candidates, eligible, n_inside)
 
         state, obs, reward, terminated, truncated, _ = self._step(state, action, choose)
@@ -126,8 +126,8 @@ class MiniGridJax:
         True when every target was a move the sampler could have drawn: an eligible cell of the
         ball's square at its turn, or its old cell (it stayed); an invalid target is ignored."""
 
-        def choose(k: int, old, candidates, eligible, n_inside):  # noqa: ANN001
-            target = jnp.asarray(targets[k], dtype=jnp.int32)
+        def choose(k, old, candidates, eligible, n_inside):  # noqa: ANN001
+            target = jnp.asarray(targets, dtype=jnp.int32)[k]
             hit = eligible & jnp.all(candidates == target, axis=-1)
             stays = jnp.all(target == old)
             return jnp.where(jnp.any(hit), target, old), jnp.any(hit) | stays
@@ -195,15 +195,15 @@ def _sample_move(key: jax.Array, old, candidates, eligible, n_inside):  # noqa: 
 
 
 def _move_obstacles(state: State, choose: Callable[..., Any]):
-    """Dynamic-Obstacles' ball moves, in ``env.obstacles`` order; returns ``(grid, obstacles,
-    valid)``. ``choose(k, old, candidates, eligible, n_inside) -> (new position, valid)``."""
-    grid, obstacles = state.grid, state.obstacles
-    width, height = grid.shape[0], grid.shape[1]
+    """Dynamic-Obstacles' ball moves, in ``env.obstacles`` order (a ``lax.scan``: each move sees
+    the grid the previous ones left); returns ``(grid, obstacles, valid)``.
+    ``choose(k, old, candidates, eligible, n_inside) -> (new position, valid)``."""
+    width, height = state.grid.shape[0], state.grid.shape[1]
     offsets = np.stack(np.meshgrid(range(3), range(3), indexing="ij"), -1).reshape(9, 2)
-    valid = jnp.bool_(True)
-    new_positions = []
-    for k in range(obstacles.shape[0]):
-        old = obstacles[k]
+
+    def move(carry, inputs):
+        grid, valid = carry
+        k, old = inputs
         top = jnp.maximum(old - 1, 0)  # place_obj clips the top-left corner, then the far side
         bottom = jnp.minimum(top + 3, jnp.array([width, height]))
         candidates = top + offsets
@@ -213,16 +213,18 @@ def _move_obstacles(state: State, choose: Callable[..., Any]):
         eligible = inside & (grid[cx, cy, 0] == EMPTY)
         eligible = eligible & ~jnp.all(candidates == state.agent_pos, axis=-1)
         new, ok = choose(k, old, candidates, eligible, jnp.sum(inside))
-        valid = valid & ok
         ball = grid[old[0], old[1]]
         moved = jnp.any(new != old)
         grid = grid.at[old[0], old[1]].set(
             jnp.where(moved, jnp.asarray(EMPTY_CELL, jnp.uint8), ball)
         )
         grid = grid.at[new[0], new[1]].set(ball)
-        new_positions.append(new)
-    if new_positions:
-        obstacles = jnp.stack(new_positions).astype(jnp.int32)
+        return (grid, valid & ok), new.astype(jnp.int32)
+
+    n = state.obstacles.shape[0]
+    (grid, valid), obstacles = jax.lax.scan(
+        move, (state.grid, jnp.bool_(True)), (jnp.arange(n), state.obstacles)
+    )
     return grid, obstacles, valid
 
 

@@ -15,6 +15,7 @@ with ``f`` the direction vector and ``r = (-f_y, f_x)`` (the inverse of
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -46,7 +47,7 @@ def process_vis(transparent: jnp.ndarray) -> jnp.ndarray:
     and above the neighbour it spreads to. A pass's sequential recurrence has a closed form: after
     the left pass cell ``i`` is visible iff some ``k <= i`` was, with ``t[k..i-1]`` all
     transparent (and mirrored for the right pass); that is computed here for all ``(k, i)`` at
-    once, so only the loop over the rows is sequential.
+    once, so only the loop over the rows (a ``lax.scan``) is sequential.
     """
     width, height = transparent.shape
     rows = transparent.T  # [j, i]
@@ -61,19 +62,21 @@ def process_vis(transparent: jnp.ndarray) -> jnp.ndarray:
     reach_left = (k > i) & (opaque[:, 1:, None] == opaque[:, None, 1:])
     lower = np.arange(width) < width - 1  # cells the left-to-right pass spreads from
     upper = np.arange(width) >= 1  # and the right-to-left one
-    start = jnp.zeros(width, dtype=bool).at[width // 2].set(True)
-    out = []
-    for j in reversed(range(height)):
-        t = rows[j]
-        after_right = start | jnp.any(start[:, None] & reach_right[j], axis=0)
-        mask = after_right | jnp.any(after_right[:, None] & reach_left[j], axis=0)
-        out.append(mask)
+
+    def row(start, inputs):  # one row, from the marks the row below left in it
+        t, right, left = inputs
+        after_right = start | jnp.any(start[:, None] & right, axis=0)
+        mask = after_right | jnp.any(after_right[:, None] & left, axis=0)
         spread_right = after_right & t & lower  # reveals above[i] and above[i + 1]
         spread_left = mask & t & upper  # reveals above[i] and above[i - 1]
-        shifted_right = jnp.concatenate([jnp.zeros(1, bool), spread_right[:-1]])
-        shifted_left = jnp.concatenate([spread_left[1:], jnp.zeros(1, bool)])
-        start = spread_right | spread_left | shifted_right | shifted_left
-    return jnp.stack(out[::-1], axis=1)  # [i, j]
+        above = spread_right | spread_left
+        above = above.at[1:].set(above[1:] | spread_right[:-1])
+        above = above.at[:-1].set(above[:-1] | spread_left[1:])
+        return above, mask
+
+    start = jnp.zeros(width, dtype=bool).at[width // 2].set(True)
+    _, masks = jax.lax.scan(row, start, (rows, reach_right, reach_left), reverse=True)
+    return masks.T  # [i, j]
 
 
 def observation(state: State, see_through_walls: bool, view_size: int = 7) -> jnp.ndarray:
