@@ -15,7 +15,6 @@ with ``f`` the direction vector and ``r = (-f_y, f_x)`` (the inverse of
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -41,42 +40,44 @@ def process_vis(transparent: jnp.ndarray) -> jnp.ndarray:
     """``Grid.process_vis`` with the agent at ``(S // 2, S - 1)``: the ``(S, S)`` visibility mask.
 
     ``transparent[i, j]`` is ``cell is None or cell.see_behind()``. MiniGrid sweeps the rows from
-    the agent's row upwards. In each row a left-to-right pass (``mask[i+1] |= mask[i] & t[i]``,
-    sequentially) then a right-to-left pass (``mask[i-1] |= mask[i] & t[i]``) spread visibility
-    sideways, and every visible transparent cell met by either pass reveals the cells above it
-    and above the neighbour it spreads to. A pass's sequential recurrence has a closed form: after
-    the left pass cell ``i`` is visible iff some ``k <= i`` was, with ``t[k..i-1]`` all
-    transparent (and mirrored for the right pass); that is computed here for all ``(k, i)`` at
-    once, so only the loop over the rows (a ``lax.scan``) is sequential.
+    the agent's row upwards. In each row a left-to-right pass (``mask[i+1] |= mask[i] & t[i]``
+    for ``i = 0..S-2``, sequentially) then a right-to-left pass (``mask[i-1] |= mask[i] & t[i]``
+    for ``i = S-1..1``) spread visibility sideways, and every cell a pass spreads from also
+    reveals, in the row above, the cell above it and the one above where it spread to.
+
+    Here each row is a bit mask (bit ``i``: column ``i``), and a pass's sequential recurrence is
+    its closure: after the left-to-right pass, cell ``i`` is visible iff some ``k <= i`` was, with
+    ``t[k..i-1]`` all transparent. That closure takes three shift-and-or steps (spans of 1, 2 and 4
+    cells, enough for rows of up to 8), so a row is about twenty integer operations.
     """
     width, height = transparent.shape
-    rows = transparent.T  # [j, i]
-    opaque = jnp.concatenate(
-        [jnp.zeros((height, 1), jnp.int32), jnp.cumsum(~rows, axis=1, dtype=jnp.int32)], axis=1
-    )  # opaque[j, i] = opaque cells among row j's first i
-    k = np.arange(width)[:, None]
-    i = np.arange(width)[None, :]
-    # reach_right[j, k, i]: the left-to-right pass carries k's visibility to i (k < i, t[k..i-1])
-    reach_right = (k < i) & (opaque[:, None, :width] == opaque[:, :width, None])
-    # reach_left[j, k, i]: the right-to-left pass carries k's visibility to i (k > i, t[i+1..k])
-    reach_left = (k > i) & (opaque[:, 1:, None] == opaque[:, None, 1:])
-    lower = np.arange(width) < width - 1  # cells the left-to-right pass spreads from
-    upper = np.arange(width) >= 1  # and the right-to-left one
-
-    def row(start, inputs):  # one row, from the marks the row below left in it
-        t, right, left = inputs
-        after_right = start | jnp.any(start[:, None] & right, axis=0)
-        mask = after_right | jnp.any(after_right[:, None] & left, axis=0)
-        spread_right = after_right & t & lower  # reveals above[i] and above[i + 1]
-        spread_left = mask & t & upper  # reveals above[i] and above[i - 1]
-        above = spread_right | spread_left
-        above = above.at[1:].set(above[1:] | spread_right[:-1])
-        above = above.at[:-1].set(above[:-1] | spread_left[1:])
-        return above, mask
-
-    start = jnp.zeros(width, dtype=bool).at[width // 2].set(True)
-    _, masks = jax.lax.scan(row, start, (rows, reach_right, reach_left), reverse=True)
-    return masks.T  # [i, j]
+    if width > 8:
+        raise ValueError(f"process_vis: view width {width} > 8 is not supported here")
+    full = (1 << width) - 1
+    weights = jnp.asarray(1 << np.arange(width), dtype=jnp.int32)
+    rows = jnp.sum(transparent.astype(jnp.int32) * weights[:, None], axis=0)  # (height,) t
+    # spans: right[s][k] = t[k..k+s-1] all transparent; left[s][k] = t[k-s+1..k]
+    right2 = rows & (rows >> 1)
+    right4 = right2 & (right2 >> 2)
+    left2 = rows & (rows << 1)
+    left4 = left2 & (left2 << 2)
+    start = jnp.int32(1 << (width // 2))
+    masks = [None] * height
+    for j in reversed(range(height)):
+        t = rows[j]
+        m = start
+        m = m | ((m & t) << 1)
+        m = m | ((m & right2[j]) << 2)
+        m = (m | ((m & right4[j]) << 4)) & full
+        spread_right = m & t & (full >> 1)  # cells 0..S-2 the left-to-right pass spreads from
+        m = m | ((m & t) >> 1)
+        m = m | ((m & left2[j]) >> 2)
+        m = m | ((m & left4[j]) >> 4)
+        spread_left = m & t & (full - 1)  # cells 1..S-1 the right-to-left pass spreads from
+        masks[j] = m
+        start = (spread_right | spread_left | (spread_right << 1) | (spread_left >> 1)) & full
+    bits = jnp.stack(masks)  # (height,) row masks
+    return ((bits[None, :] >> jnp.arange(width)[:, None]) & 1).astype(bool)  # [i, j]
 
 
 def observation(state: State, see_through_walls: bool, view_size: int = 7) -> jnp.ndarray:
@@ -87,6 +88,9 @@ def observation(state: State, see_through_walls: bool, view_size: int = 7) -> jn
     else:
         visible = process_vis(see_behind(cells))
     image = jnp.where(visible[..., None], cells, jnp.zeros((), dtype=jnp.uint8))
-    # the agent's own cell: grid.set(agent_pos, None) after the visibility mask (nothing carried)
-    image = image.at[view_size // 2, view_size - 1].set(jnp.asarray(EMPTY_CELL, dtype=jnp.uint8))
+    # the agent's own cell: grid.set(agent_pos, None) after the visibility mask (nothing carried);
+    # a where on a constant mask, not .at[].set (a scatter under vmap)
+    agent = np.zeros((view_size, view_size, 1), dtype=bool)
+    agent[view_size // 2, view_size - 1] = True
+    image = jnp.where(agent, jnp.asarray(EMPTY_CELL, dtype=jnp.uint8), image)
     return jnp.transpose(image, (2, 0, 1)).astype(jnp.float32)
