@@ -149,8 +149,8 @@ def lavagap_minibatch() -> tuple[Any, Any]:
 
 
 def section_minibatch(calls: int, repeats: int, model: Any, data: Any) -> None:
-    from lrpg.algorithms._joint import evaluate_actions_jointly
     from lrpg.objectives import disturb
+    from lrpg.policy_adapter import evaluate_actions_jointly
 
     policy, kt = model.policy, model.robustness
     x, actions = data.observations, data.actions.long().flatten()

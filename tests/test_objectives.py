@@ -13,7 +13,8 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.sac.policies import Actor
 
 from lrpg.disturbances.base import Perturbation
-from lrpg.objectives import KD, KT, distribution_output, policy_output
+from lrpg.objectives import KD, KT
+from lrpg.policy_adapter import distribution_output, policy_output
 
 
 class Shift(Perturbation):

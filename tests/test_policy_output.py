@@ -17,7 +17,8 @@ from stable_baselines3.common.policies import ActorCriticCnnPolicy, ActorCriticP
 
 from lrpg.disturbances.base import Perturbation
 from lrpg.nets import MiniGridCNN
-from lrpg.objectives import KT, policy_output
+from lrpg.objectives import KT
+from lrpg.policy_adapter import policy_output
 
 
 class Shift(Perturbation):

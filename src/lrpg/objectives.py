@@ -37,16 +37,9 @@ from typing import Any, Literal
 
 import torch
 from gymnasium import spaces
-from stable_baselines3.common.distributions import (
-    BernoulliDistribution,
-    CategoricalDistribution,
-    Distribution,
-    MultiCategoricalDistribution,
-)
-from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel
-from torch.nn import functional as F
 
 from lrpg.disturbances.base import Perturbation
+from lrpg.policy_adapter import policy_output
 
 #: The deprecated ``KT(target=...)`` words, as the side that carries the gradient.
 _TARGET_TO_GRADIENT = {"paper": "clean", "clean": "disturbed"}
@@ -89,63 +82,6 @@ class RobustLoss:
                     tensors = self.diagnostic_tensors()
                 self._diagnostics = {key: t.item() for key, t in tensors.items()}
         return self._diagnostics
-
-
-def distribution_output(distribution: Distribution) -> torch.Tensor:
-    """What K_T compares for an SB3 action distribution, shape ``(batch, k)``.
-
-    Discrete, multi-discrete and binary actions: the probabilities (concatenated over the
-    sub-spaces). Continuous actions: the mean action, i.e. ``distribution.mode()``, which is
-    tanh-squashed for squashed distributions.
-    """
-    if isinstance(distribution, CategoricalDistribution | BernoulliDistribution):
-        return distribution.distribution.probs
-    if isinstance(distribution, MultiCategoricalDistribution):
-        return torch.cat([d.probs for d in distribution.distribution], dim=1)
-    return distribution.mode()
-
-
-def _categorical_probs(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
-    """``policy.get_distribution(obs).distribution.probs`` for a Categorical policy, cheaper.
-
-    The same operations in the same order as SB3's ``get_distribution`` (actor path only:
-    features, ``forward_actor``, ``action_net``) and torch's ``Categorical`` (``logits -
-    logsumexp``, then ``softmax``), so the result is bit-for-bit the same; what is skipped is the
-    distribution objects and their argument validation, a measurable share of a small network's
-    forward pass (``docs/performance.md``). ``policy.action_dist`` is left untouched (it keeps
-    the distribution of the policy's last own forward pass).
-    """
-    features = BaseModel.extract_features(policy, obs, policy.pi_features_extractor)
-    logits = policy.action_net(policy.mlp_extractor.forward_actor(features))
-    return F.softmax(logits - logits.logsumexp(dim=-1, keepdim=True), dim=-1)
-
-
-def policy_output(policy: Any, obs: torch.Tensor) -> torch.Tensor:
-    """Default ``output_fn``: probabilities or mean actions of ``policy`` at ``obs``.
-
-    Works with SB3's actor-critic policies (anything with ``get_distribution``) and with SAC's
-    ``Actor`` (anything with ``get_action_dist_params``; the mean is tanh-squashed as SAC's
-    actions are). Pass your own ``output_fn`` for other policy types. SB3 actor-critic policies
-    with a Categorical distribution and upstream's ``get_distribution`` take a shorter path
-    with the same result (:func:`_categorical_probs`).
-    """
-    if (
-        isinstance(policy, ActorCriticPolicy)
-        and isinstance(policy.action_dist, CategoricalDistribution)
-        and type(policy).get_distribution is ActorCriticPolicy.get_distribution
-        and type(policy)._get_action_dist_from_latent
-        is ActorCriticPolicy._get_action_dist_from_latent
-    ):
-        return _categorical_probs(policy, obs)
-    if hasattr(policy, "get_distribution"):
-        return distribution_output(policy.get_distribution(obs))
-    if hasattr(policy, "get_action_dist_params"):
-        mean_actions, _, _ = policy.get_action_dist_params(obs)
-        return torch.tanh(mean_actions)
-    raise ValueError(
-        f"policy of type {type(policy).__name__} has neither get_distribution nor get_action_dist_params; "
-        "pass output_fn=callable(policy, obs) -> tensor"
-    )
 
 
 def disturb(
@@ -397,6 +333,3 @@ class KD:
             probs_x = _check_clean(clean_probs, obs, "clean_probs")
         probs_y = _outputs(policy_output, policy, y, grad=self.grad_disturbed)
         return self.loss_from_outputs(probs_x, probs_y, q_values)
-
-
-RobustObjective = KT | KD

@@ -1,4 +1,4 @@
-"""Tests of the joint pass over ``[x, y]`` (lrpg.algorithms._joint) and its use in LR-PPO / LR-A2C.
+"""Tests of the joint pass over ``[x, y]`` (lrpg.policy_adapter.evaluate_actions_jointly) and its use in LR-PPO / LR-A2C.
 
 The joint pass must compute what upstream's ``evaluate_actions(x)`` and a separate pass at ``y``
 compute, to rounding, values and gradients, and it must be used exactly when it applies: after
@@ -18,13 +18,17 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from lrpg.algorithms._joint import evaluate_actions_jointly, supports_joint_evaluation
-from lrpg.algorithms._lrpg import q_head_values
 from lrpg.algorithms.a2c import LRA2C
 from lrpg.algorithms.ppo import LRPPO
 from lrpg.disturbances import UniformNoise
 from lrpg.nets import minigrid_policy_kwargs
-from lrpg.objectives import KD, KT, policy_output
+from lrpg.objectives import KD, KT
+from lrpg.policy_adapter import (
+    evaluate_actions_jointly,
+    policy_output,
+    q_head_values,
+    supports_joint_evaluation,
+)
 from sb3_testing import lava_env, policy_state
 
 SMALL = dict(n_steps=32, batch_size=32, n_epochs=2, seed=3, device="cpu")

@@ -29,14 +29,19 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
-from torch import nn
 from torch.nn import functional as F
 
-from lrpg.algorithms._joint import evaluate_actions_jointly, supports_joint_evaluation
 from lrpg.lexicographic import LexicographicConfig, LexicographicState
-from lrpg.objectives import KD, KT, distribution_output, disturb, policy_output
+from lrpg.objectives import KD, KT, disturb
+from lrpg.policy_adapter import (
+    add_q_head,
+    evaluate_actions_jointly,
+    minibatch_output,
+    policy_output,
+    q_head_values,
+    supports_joint_evaluation,
+)
 
 #: Data attributes that are rebuilt by ``_setup_model`` and never written to the ``.zip``.
 LRPG_EXCLUDED_SAVE_PARAMS = [
@@ -89,7 +94,7 @@ class LexicographicMixin:
     lexicographic_state: LexicographicState
 
     #: Minibatches of at most this many rows evaluate the policy on ``x`` and ``y = kernel(x)``
-    #: in one pass over ``[x, y]`` once the robust term is on (:mod:`lrpg.algorithms._joint`);
+    #: in one pass over ``[x, y]`` once the robust term is on (:func:`lrpg.policy_adapter.evaluate_actions_jointly`);
     #: larger ones take two passes. Measured on the CPU with the paper's MiniGrid CNN
     #: (``docs/performance.md``): the joint pass is cheaper up to about 128 rows (PPO's minibatch
     #: of 64) and dearer from about 256 (A2C's 1024-row update). Set it to 0 on a class or an
@@ -221,7 +226,7 @@ class LexicographicMixin:
                 joint.latent_vf,
             )
         values, log_prob, entropy = self.policy.evaluate_actions(obs, actions)
-        out_x = _minibatch_output(self.policy, obs)
+        out_x = minibatch_output(self.policy, obs)
         with th.set_grad_enabled(self.robustness.grad_disturbed):
             out_y = policy_output(self.policy, disturbed)
         return PolicyEvaluation(values, log_prob, entropy, out_x, out_y)
@@ -329,22 +334,6 @@ class LexicographicMixin:
             self.logger.record(f"train/{key}", float(np.mean(_as_floats(values))))
 
 
-def _minibatch_output(policy: Any, obs: th.Tensor) -> th.Tensor:
-    """``pi(x)`` (or the mean actions) of the minibatch, with its graph.
-
-    SB3's actor-critic policies keep the distribution of their last forward pass in
-    ``policy.action_dist``; right after ``evaluate_actions`` it is the minibatch's, with its
-    graph, so it is read rather than computed again. A policy that does not keep it (a custom
-    ``evaluate_actions``) gets its own forward pass.
-    """
-    dist = getattr(policy, "action_dist", None)
-    if dist is not None and getattr(dist, "distribution", None) is not None:
-        out = distribution_output(dist)
-        if out.shape[0] == obs.shape[0] and out.requires_grad:
-            return out
-    return policy_output(policy, obs)
-
-
 def _as_floats(values: list[float | th.Tensor]) -> list[float]:
     """The logged values as floats; scalar tensors are read back together (one stack)."""
     if not any(isinstance(v, th.Tensor) for v in values):
@@ -352,22 +341,3 @@ def _as_floats(values: list[float | th.Tensor]) -> list[float]:
     if all(isinstance(v, th.Tensor) for v in values):
         return th.stack(values).tolist()  # type: ignore[arg-type]
     return [v.item() if isinstance(v, th.Tensor) else v for v in values]
-
-
-def add_q_head(policy: Any, n_actions: int, learning_rate: float) -> None:
-    """Give an SB3 actor-critic policy a Q head ``Q(x, .)`` on its value latent (the Q-A2C critic).
-
-    The head is a linear layer beside ``value_net`` (same input, ``n_actions`` outputs). The
-    optimiser is rebuilt so that it trains the head too; this happens before any optimiser step.
-    """
-    policy.q_net = nn.Linear(policy.mlp_extractor.latent_dim_vf, n_actions).to(policy.device)
-    policy.optimizer = policy.optimizer_class(
-        policy.parameters(), lr=learning_rate, **policy.optimizer_kwargs
-    )
-
-
-def q_head_values(policy: Any, obs: th.Tensor) -> th.Tensor:
-    """``Q(x, .)`` of shape ``(batch, n_actions)`` from the head added by :func:`add_q_head`."""
-    features = BaseModel.extract_features(policy, obs, policy.vf_features_extractor)
-    latent_vf = policy.mlp_extractor.forward_critic(features)
-    return policy.q_net(latent_vf)

@@ -20,9 +20,10 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import explained_variance
 from torch.nn import functional as F
 
-from lrpg.algorithms._lrpg import LexicographicMixin, q_head_values
+from lrpg.algorithms._lrpg import LexicographicMixin
 from lrpg.lexicographic import LexicographicConfig
 from lrpg.objectives import KD, KT
+from lrpg.policy_adapter import q_head_values
 
 SelfLRA2C = TypeVar("SelfLRA2C", bound="LRA2C")
 

@@ -44,7 +44,8 @@ from torch.nn import functional as F
 
 from lrpg.algorithms._lrpg import LexicographicMixin
 from lrpg.lexicographic import LexicographicConfig
-from lrpg.objectives import KT, RobustLoss, disturb, policy_output
+from lrpg.objectives import KT, RobustLoss, disturb
+from lrpg.policy_adapter import policy_output
 
 SelfLRSAC = TypeVar("SelfLRSAC", bound="LRSAC")
 

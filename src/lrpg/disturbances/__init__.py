@@ -8,7 +8,6 @@ inside training losses and around a policy at evaluation.
 from lrpg.disturbances.attacks import CriticAttack, KLAttack, RandomAttack
 from lrpg.disturbances.base import Perturbation
 from lrpg.disturbances.noise import CustomNoise, GaussianNoise, MatrixKernel, UniformNoise
-from lrpg.disturbances.policy_distributions import action_distributions, policy_kl
 from lrpg.disturbances.presets import (
     PAPER_ADVERSARIAL_EPS,
     PAPER_GAUSSIAN_STD,
@@ -17,6 +16,7 @@ from lrpg.disturbances.presets import (
     evaluation_protocol,
 )
 from lrpg.disturbances.wrappers import NoisyObservation
+from lrpg.policy_adapter import action_distributions, policy_kl
 
 __all__ = [
     "Perturbation",

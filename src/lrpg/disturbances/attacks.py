@@ -34,7 +34,7 @@ from lrpg.disturbances.base import (
     float_copy,
     sample_like,
 )
-from lrpg.disturbances.policy_distributions import (
+from lrpg.policy_adapter import (
     action_distributions,
     as_policy,
     detached,
@@ -344,7 +344,7 @@ class CriticAttack(_GradientAttack):
     """Minimise the critic's value of the perturbed view over ``||x~ - x|| <= eps``.
 
     SA-PPO's critic attack: ``V(x~)`` for actor-critic policies; for SAC, ``min_i Q_i(x, mu(x~))``
-    (see :func:`~lrpg.disturbances.policy_distributions.state_value`). Same solver and
+    (see :func:`~lrpg.policy_adapter.state_value`). Same solver and
     arguments as :class:`KLAttack`.
     """
 
