@@ -18,7 +18,6 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from torch.distributions import Categorical, Normal, kl_divergence
 
 from lrpg.disturbances import CriticAttack, KLAttack, RandomAttack, action_distributions, policy_kl
-from lrpg.disturbances.attacks import NATIVE_CONV_BELOW
 
 BOX16 = gym.spaces.Box(-10.0, 10.0, (16,), np.float32)
 
@@ -322,23 +321,13 @@ class _OneDNNRecorder:
         return [Categorical(logits=obs @ self.weight)]
 
 
-@pytest.mark.parametrize(
-    "batch, onednn", [(1, False), (NATIVE_CONV_BELOW - 1, False), (NATIVE_CONV_BELOW, True)]
-)
-def test_small_attack_batches_run_without_onednn(batch: int, onednn: bool) -> None:
-    """Batches below NATIVE_CONV_BELOW attack with oneDNN off (faster convolutions there);
-    the flag is restored afterwards, also on error, and a caller's 'off' is kept."""
-    assert torch.backends.mkldnn.enabled
+@pytest.mark.parametrize("batch", [1, 5, 64])
+def test_attacks_leave_the_global_onednn_flag_alone(batch: int) -> None:
+    """No global torch flag is flipped inside an attack (not thread-safe): the policy is always
+    evaluated under the caller's setting, whatever the batch size."""
     x = torch.randn(batch, 16, generator=gen())
-    policy = _OneDNNRecorder()
-    KLAttack(1.0, steps=3).perturb(x, policy=policy, generator=gen())
-    assert len(policy.seen) == 5 and set(policy.seen) == {onednn}  # reference + 4 iterates
-    assert torch.backends.mkldnn.enabled
-    with pytest.raises(RuntimeError, match="boom"):
-        KLAttack(1.0).perturb(x, policy=_OneDNNRecorder(fail=True), generator=gen())
-    assert torch.backends.mkldnn.enabled
-    with torch.backends.mkldnn.flags(enabled=False):
-        policy = _OneDNNRecorder()
-        KLAttack(1.0, steps=2).perturb(x, policy=policy, generator=gen())
-        assert set(policy.seen) == {False} and not torch.backends.mkldnn.enabled
-    assert torch.backends.mkldnn.enabled
+    for enabled in (True, False):
+        with torch.backends.mkldnn.flags(enabled=enabled):
+            policy = _OneDNNRecorder()
+            KLAttack(1.0, steps=3).perturb(x, policy=policy, generator=gen())
+            assert len(policy.seen) == 5 and set(policy.seen) == {enabled}  # reference + 4

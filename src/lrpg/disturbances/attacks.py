@@ -18,8 +18,7 @@ keeps the best iterate per sample, so the result is never worse than its random 
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -44,36 +43,6 @@ from lrpg.policy_adapter import (
 
 NORMS = ("l2", "linf")
 METHODS = ("sgld", "pgd")
-
-#: Batches smaller than this run the attack with oneDNN (mkldnn) switched off on the CPU.
-#: Measured on the Table 2 CNN (benchmarks/bench_attack_conv.py, docs/performance.md): one KL
-#: attack takes ~11-12 ms with oneDNN at batch 2-12 and ~5-7 ms with the native convolution;
-#: from batch 16 on oneDNN is as fast or faster (2.2x at 150). At batch 1 PyTorch does not
-#: use oneDNN anyway (bit-identical views), so one-sample attacks are unaffected.
-NATIVE_CONV_BELOW = 16
-
-
-@contextlib.contextmanager
-def _native_convolutions(x: torch.Tensor) -> Iterator[None]:
-    """Switch oneDNN off for the CPU batch ``x`` if it is small; restore the flag afterwards.
-
-    Only ``torch.backends.mkldnn.enabled`` is touched (not the other oneDNN settings), and
-    only when it is on, so a caller's choice is kept. The native kernels round differently
-    (on the Table 2 CNN the views differ from oneDNN's by at most 1e-6 to 4e-5 at batches
-    3-150); no return of the evaluation benchmark changed.
-    """
-    if (
-        x.device.type != "cpu"
-        or x.shape[0] >= NATIVE_CONV_BELOW
-        or not torch.backends.mkldnn.enabled
-    ):
-        yield
-        return
-    torch.backends.mkldnn.enabled = False
-    try:
-        yield
-    finally:
-        torch.backends.mkldnn.enabled = True
 
 
 def _flat_norm(t: torch.Tensor, norm: str) -> torch.Tensor:
@@ -254,10 +223,9 @@ class _GradientAttack(_BallAttack):
                     radius, step = radius.repeat(repeat), step.repeat(repeat)
             else:
                 x_all = x
-            with _native_convolutions(x_all):
-                with torch.no_grad():
-                    objective = self._objective(policy, x_all)
-                views, values = self._ascend(x_all, objective, generator, radius, step)
+            with torch.no_grad():
+                objective = self._objective(policy, x_all)
+            views, values = self._ascend(x_all, objective, generator, radius, step)
             if self.restarts == 1:
                 return views
             best = values.reshape(self.restarts, -1).argmax(dim=0)
