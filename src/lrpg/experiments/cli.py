@@ -81,12 +81,34 @@ def _add_config_args(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: the torch devices ``--device`` accepts (``auto``: CUDA when torch sees a GPU, else the CPU)
+DEVICES: tuple[str, ...] = ("cpu", "cuda", "auto")
+
+
+def _add_device_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--device",
+        choices=DEVICES,
+        default=None,
+        help="torch device to train on, recorded in each run's config as hyperparams.device "
+        "(default: cpu; auto: CUDA when available). Evaluation runs on the CPU",
+    )
+
+
+def _with_device(args: argparse.Namespace) -> list[str]:
+    """The overrides with ``--device`` as ``device=<value>`` (validated like any override)."""
+    overrides = list(args.overrides)
+    if args.device is not None:
+        overrides.append(f"device={args.device}")
+    return overrides
+
+
 def _train(args: argparse.Namespace) -> int:
     from lrpg.experiments.config import resolve_run_config
     from lrpg.experiments.runner import run_name
     from lrpg.experiments.train import execute_run
 
-    config = resolve_run_config(args.method, args.env, args.seed, args.preset, args.overrides)
+    config = resolve_run_config(args.method, args.env, args.seed, args.preset, _with_device(args))
     path = args.run_dir or f"runs/{run_name(args.method, args.env, args.seed)}"
     result = execute_run(config, path, progress=not args.no_progress)
     print(f"{result['status']}: {result['run']}")
@@ -102,7 +124,7 @@ def _sweep(args: argparse.Namespace) -> int:
         methods=_names(args.methods, "--methods") if args.methods is not None else [],
         envs=_names(args.envs, "--envs") if args.envs is not None else [],
         seeds=_seeds(args.seeds) if args.seeds is not None else [],
-        overrides=args.overrides,
+        overrides=_with_device(args),
         tolerances=parse_tolerances(args.tolerances) if args.tolerances is not None else [],
     )
     results = run_sweep(
@@ -163,6 +185,7 @@ def register(subparsers: Any) -> None:
     train.add_argument("--run-dir", default=None, help="default: runs/<env>__<method>__s<seed>")
     train.add_argument("--no-progress", action="store_true")
     _add_config_args(train)
+    _add_device_arg(train)
     train.set_defaults(func=_guard(_train))
 
     sweep = subparsers.add_parser("sweep", help="methods x environments x seeds, resumable")
@@ -189,6 +212,7 @@ def register(subparsers: Any) -> None:
     )
     sweep.add_argument("--no-progress", action="store_true")
     _add_config_args(sweep)
+    _add_device_arg(sweep)
     sweep.set_defaults(func=_guard(_sweep))
 
     evaluate = subparsers.add_parser(

@@ -51,6 +51,7 @@ _COMMON_TYPES: dict[str, tuple[type, ...]] = {
     "sde_sample_freq": (int,),
     "stats_window_size": (int,),
     "device": (str,),
+    "checkpoint_fraction": _NUMBER,
 }
 
 #: per-family hyperparameters (SB3 constructor arguments): name -> accepted types
@@ -286,6 +287,8 @@ HYPERPARAM_RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
         lambda v: v >= 1 or v == -1,
     ),
     "sde_sample_freq": ("an integer >= -1", lambda v: v >= -1),
+    # a checkpoint at least every this fraction of the run's steps; 0: none
+    "checkpoint_fraction": _in(0, 1),
 }
 
 #: devices a run may name (the experiments train on one torch device)

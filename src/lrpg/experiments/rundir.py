@@ -9,6 +9,7 @@ Layout of a run directory::
     monitor/            SB3 Monitor CSV files, one per training environment
     progress.csv        SB3 logger CSV (learning curves)
     tb/                 TensorBoard event files
+    checkpoint/         the latest checkpoint while training (removed once TRAINED is written)
     TRAINED             marker: training finished and model files are in place (their SHA-256)
     evaluation.json     the protocol's per-episode returns and lengths
     DONE                marker: the run is complete (written last; evaluation.json's SHA-256)
@@ -16,8 +17,10 @@ Layout of a run directory::
 Every result file is written to a temporary name in the same directory and moved into place
 with :func:`os.replace`, which is atomic on POSIX: a reader sees the old file or the new one,
 never half of one. A run is complete exactly when ``DONE`` exists; the report reads nothing
-else. A run found without ``TRAINED`` was interrupted during training: its files are moved,
-not deleted, to ``<sweep>/_aborted/`` and the run starts again from scratch; so is a run whose
+else. A run found without ``TRAINED`` was interrupted during training: it resumes from its
+checkpoint (:mod:`lrpg.experiments.checkpoint`) when it holds a complete one; otherwise its files
+are moved, not deleted, to ``<sweep>/_aborted/`` and the run starts again from scratch; so is a
+run whose
 model files no longer match the digests in ``TRAINED`` (truncated, replaced). An
 ``evaluation.json`` that does not match ``DONE`` is moved aside and the run evaluated again.
 
@@ -368,7 +371,9 @@ class RunDir:
         """Prepare the directory for ``config`` and return the state to resume from.
 
         * ``done`` or ``trained`` with the same config: resume from there;
-        * ``partial``: the interrupted files are archived and the run starts afresh;
+        * ``partial`` with a complete checkpoint (:mod:`~lrpg.experiments.checkpoint`):
+          ``checkpoint``, training resumes from it;
+        * ``partial`` otherwise: the interrupted files are archived and the run starts afresh;
         * ``done`` with an ``evaluation.json`` that does not match ``DONE``: both are moved to
           ``_aborted/`` and the run resumes as ``trained`` (evaluated again);
         * ``trained`` with model files that do not match ``TRAINED``: archived and trained afresh
@@ -396,6 +401,9 @@ class RunDir:
         if state == "trained" and verify_model and (problems := self.damaged(TRAINED_MARKER)):
             self.notes.append(f"{'; '.join(problems)}: run archived, training again")
             state = "partial"
+        if state == "partial" and self._has_checkpoint():
+            self.notes.append("interrupted during training: resuming from its checkpoint")
+            state = "checkpoint"
         if state == "partial":
             self.archive()
             state = "new"
@@ -403,6 +411,11 @@ class RunDir:
             self.path.mkdir(parents=True, exist_ok=True)
             atomic_write_yaml(self.config_path, dict(config))
         return state
+
+    def _has_checkpoint(self) -> bool:
+        from lrpg.experiments.checkpoint import latest_checkpoint
+
+        return latest_checkpoint(self.path) is not None
 
 
 def diff_keys(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> set[str]:

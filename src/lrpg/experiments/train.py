@@ -34,7 +34,14 @@ from lrpg.experiments.rundir import (
 )
 
 #: hyperparameters that configure the run, not the SB3 constructor
-RUN_KEYS: tuple[str, ...] = ("policy", "n_envs", "n_timesteps", "normalize", "device")
+RUN_KEYS: tuple[str, ...] = (
+    "policy",
+    "n_envs",
+    "n_timesteps",
+    "normalize",
+    "device",
+    "checkpoint_fraction",
+)
 
 
 def _resolve_class(name: str, kind: str) -> type:
@@ -181,18 +188,37 @@ def trained_files(config: Mapping[str, Any]) -> tuple[str, ...]:
     return (*files, VECNORMALIZE_FILE) if config["hyperparams"].get("normalize") else files
 
 
-def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dict[str, float]:
+def train(
+    config: Mapping[str, Any], run: RunDir, progress: bool = False, resume: bool = False
+) -> dict[str, Any]:
     """Train the run's agent and save model.zip, training_state.json (+ vecnormalize.npz)
     atomically.
 
-    The SB3 logger writes ``progress.csv`` and TensorBoard files into the run directory.
-    :returns: ``{"train_seconds": wall time, "train_cpu_seconds": this process's CPU time}``
-        (with one torch thread the CPU time is what the run takes on an idle core).
+    Every ``hyperparams.checkpoint_fraction`` of the steps (default 0.1) a checkpoint is
+    written to ``checkpoint/`` (:mod:`~lrpg.experiments.checkpoint`); with ``resume`` the run
+    continues from its latest checkpoint (``learn(..., reset_num_timesteps=False)``) and ends
+    with the weights the uninterrupted run ends with. The SB3 logger writes ``progress.csv`` and
+    TensorBoard files into the run directory.
+
+    :returns: ``{"train_seconds": wall time, "train_cpu_seconds": this process's CPU time,
+        "device": the torch device, "resumed_at": the step resumed from (0: from scratch),
+        "checkpoints": the steps checkpointed}`` (times of this process only; with one torch
+        thread the CPU time is what the run takes on an idle core).
     """
     import torch
     from stable_baselines3.common.logger import Logger, make_output_format
 
+    from lrpg.experiments.checkpoint import (
+        DEFAULT_CHECKPOINT_FRACTION,
+        Checkpointer,
+        latest_checkpoint,
+        load_checkpoint,
+        restore_logs,
+    )
+
     torch.set_num_threads(1)
+    hyperparams = config["hyperparams"]
+    total = hyperparams["n_timesteps"]
     env = make_train_env(config, run.path)
     try:
         model = build_model(config, env)
@@ -205,17 +231,40 @@ def train(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dic
                 ],
             )
         )
+        resumed_at = 0
+        if resume:
+            checkpoint = latest_checkpoint(run.path)
+            if checkpoint is None:
+                raise ValueError(f"run {str(run.path)!r} holds no complete checkpoint to resume")
+            resumed_at = load_checkpoint(model, checkpoint, config["seed"])
+            restore_logs(checkpoint, run.path, model)
+        checkpointer = Checkpointer(
+            model,
+            run.path,
+            total,
+            hyperparams.get("checkpoint_fraction", DEFAULT_CHECKPOINT_FRACTION),
+            before_write=run.check_lock,
+        )
+        checkpointer.install()
         start, cpu_start = time.perf_counter(), time.process_time()
-        model.learn(total_timesteps=config["hyperparams"]["n_timesteps"], progress_bar=progress)
+        model.learn(
+            total_timesteps=total - resumed_at,
+            reset_num_timesteps=not resume,
+            progress_bar=progress,
+        )
+        checkpointer.uninstall()
         elapsed = {
             "train_seconds": time.perf_counter() - start,
             "train_cpu_seconds": time.process_time() - cpu_start,
+            "device": str(model.device),
+            "resumed_at": resumed_at,
+            "checkpoints": checkpointer.written,
         }
         from lrpg.experiments.artifacts import save_vecnormalize, write_training_state
 
         atomic_save(run.model_path, lambda path: model.save(path))
         write_training_state(model, run.training_state_path)
-        if config["hyperparams"].get("normalize"):
+        if hyperparams.get("normalize"):
             save_vecnormalize(model.get_vec_normalize_env(), run.vecnormalize_path)
         model.logger.close()
     finally:
@@ -244,7 +293,7 @@ def load_model(config: Mapping[str, Any], run: RunDir, trust: bool = False) -> A
 
     env = make_vec_env(config["env_id"], n_envs=1, seed=config["seed"])
     try:
-        model = build_model(config, env)
+        model = build_model(config, env, device="cpu")  # evaluation on the CPU, where trained
     finally:
         env.close()
     load_weights(model, run.model_path)
@@ -282,10 +331,13 @@ def _execute_locked(
         summary["repaired"] = list(run.notes)
     if state == "done":
         return {**summary, "status": "skipped"}
-    if state == "new":
-        timing = train(config, run, progress=progress)
+    if state in ("new", "checkpoint"):
+        from lrpg.experiments.checkpoint import remove_checkpoints
+
+        timing = train(config, run, progress=progress, resume=state == "checkpoint")
         summary.update(timing)
         run.mark(TRAINED_MARKER, timing, files=trained_files(config))
+        remove_checkpoints(run.path)
     import torch
 
     torch.set_num_threads(1)
