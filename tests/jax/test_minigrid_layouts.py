@@ -47,7 +47,7 @@ def _homogeneous(real: list, simulated: list, what: str) -> None:
     """Chi-squared test of homogeneity on the union of the categories seen."""
     real_counts, sim_counts = Counter(real), Counter(simulated)
     assert set(real_counts) <= set(sim_counts), f"{what}: real categories the JAX env never draws"
-    categories = sorted(sim_counts)
+    categories = sorted(sim_counts, key=repr)
     table = np.array([[real_counts[c] for c in categories], [sim_counts[c] for c in categories]])
     p = stats.chi2_contingency(table).pvalue
     assert p > ALPHA, f"{what}: homogeneity rejected, p={p:.2g}, table={table.tolist()}"

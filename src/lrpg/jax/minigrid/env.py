@@ -15,7 +15,8 @@
   (it may walk into a cell a ball just left); and if the action was ``forward`` and
   ``not_clear``, the reward is -1 and the episode terminates. The rejection sampler lands
   uniformly on one of the ``k`` eligible cells of the ``n`` in the square, or fails with
-  probability ``(1 - k/n)**101``; :func:`_move_obstacles` draws exactly that (in float32).
+  probability ``(1 - k/n)**101``; :func:`_sample_move` draws that law (to within 1e-7 relative
+  on the failure probability and 3e-9 on the choice, from 32-bit random integers).
 
 Invalid actions (outside 0..6) raise in MiniGrid; here they change nothing but the step count.
 
@@ -112,8 +113,11 @@ class MiniGridJax:
         """``(state, obs, reward, terminated, truncated)`` after ``action``; ``key`` moves the
         obstacles (unused elsewhere)."""
 
+        # all the step's random bits in one draw: (fail test, pick) per obstacle
+        bits = jax.random.bits(key, (max(self.n_obstacles, 1), 2), dtype=jnp.uint32)
+
         def choose(k, old, candidates, eligible, n_inside):  # noqa: ANN001
-            return _sample_move(jax.random.fold_in(key, k), old, candidates, eligible, n_inside)
+            return _sample_move(bits[k], old, candidates, eligible, n_inside)
 
         state, obs, reward, terminated, truncated, _ = self._step(state, action, choose)
         return state, obs, reward, terminated, truncated
@@ -182,14 +186,18 @@ class MiniGridJax:
         return state, self.observation(state), reward, terminated, truncated, valid
 
 
-def _sample_move(key: jax.Array, old, candidates, eligible, n_inside):  # noqa: ANN001
+def _sample_move(bits: jnp.ndarray, old, candidates, eligible, n_inside):  # noqa: ANN001
     """``place_obj`` over the rectangle's ``n_inside`` cells: a uniformly chosen eligible cell of
-    ``candidates`` (``(9, 2)``), or ``old`` (no move) with probability ``(1 - k/n)**101``."""
-    key_fail, key_pick = jax.random.split(key)
-    k = jnp.sum(eligible)
+    ``candidates`` (``(9, 2)``), or ``old`` (no move) with probability ``(1 - k/n)**101``.
+
+    ``bits`` are two uniform uint32: the first fails the placement when below ``p_fail * 2**32``
+    (p_fail in float32: relative error ~1e-7), the second picks the ``bits % k``-th eligible cell
+    (a bias below ``k / 2**32`` < 3e-9)."""
+    k = jnp.sum(eligible).astype(jnp.uint32)
     p_fail = (1.0 - k.astype(jnp.float32) / n_inside.astype(jnp.float32)) ** PLACE_OBJ_TRIES
-    fails = (jax.random.uniform(key_fail) < p_fail) | (k == 0)
-    rank = jax.random.randint(key_pick, (), 0, jnp.maximum(k, 1))  # the rank-th eligible cell
+    threshold = (jnp.minimum(p_fail, 0.5) * 4294967296.0).astype(jnp.uint32)  # k >= 1: p < 0.5
+    fails = (bits[0] < threshold) | (k == 0)
+    rank = bits[1] % jnp.maximum(k, 1)
     pick = jnp.argmax(eligible & (jnp.cumsum(eligible) == rank + 1))
     return jnp.where(fails, old, candidates[pick]), jnp.bool_(True)
 
@@ -200,6 +208,7 @@ def _move_obstacles(state: State, choose: Callable[..., Any]):
     ``choose(k, old, candidates, eligible, n_inside) -> (new position, valid)``."""
     width, height = state.grid.shape[0], state.grid.shape[1]
     offsets = np.stack(np.meshgrid(range(3), range(3), indexing="ij"), -1).reshape(9, 2)
+    xs, ys = np.meshgrid(np.arange(width), np.arange(height), indexing="ij")
 
     def move(carry, inputs):
         grid, valid = carry
@@ -213,12 +222,12 @@ def _move_obstacles(state: State, choose: Callable[..., Any]):
         eligible = inside & (grid[cx, cy, 0] == EMPTY)
         eligible = eligible & ~jnp.all(candidates == state.agent_pos, axis=-1)
         new, ok = choose(k, old, candidates, eligible, jnp.sum(inside))
+        # grid.set(new, ball); grid.set(old, None), by masks (a scatter is slow under vmap)
         ball = grid[old[0], old[1]]
-        moved = jnp.any(new != old)
-        grid = grid.at[old[0], old[1]].set(
-            jnp.where(moved, jnp.asarray(EMPTY_CELL, jnp.uint8), ball)
-        )
-        grid = grid.at[new[0], new[1]].set(ball)
+        at_old = (xs == old[0]) & (ys == old[1])
+        at_new = (xs == new[0]) & (ys == new[1])
+        grid = jnp.where(at_old[..., None], jnp.asarray(EMPTY_CELL, jnp.uint8), grid)
+        grid = jnp.where(at_new[..., None], ball, grid)
         return (grid, valid & ok), new.astype(jnp.int32)
 
     n = state.obstacles.shape[0]
