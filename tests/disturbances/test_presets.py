@@ -14,21 +14,22 @@ from lrpg.disturbances import (
 
 
 @pytest.mark.parametrize(
-    "env_id, bound",
+    "env_id, bound, std",
     [
-        ("MiniGrid-LavaGapS6-v0", 2.0),
-        ("MiniGrid-Dynamic-Obstacles-6x6-v0", 2.0),
-        ("MiniGrid-LavaCrossingS9N1-v0", 1.5),
-        ("MountainCarContinuous-v0", 0.1),
-        ("LunarLanderContinuous", 0.1),
-        ("BipedalWalker-v3", 0.05),
+        ("MiniGrid-LavaGapS6-v0", 2.0, 0.5),
+        ("MiniGrid-Dynamic-Obstacles-6x6-v0", 2.0, 0.5),
+        ("MiniGrid-LavaCrossingS9N1-v0", 1.5, 0.5),
+        # continuous tasks: the Gaussian std is half the bound (the authors' code's scale)
+        ("MountainCarContinuous-v0", 0.1, 0.05),
+        ("LunarLanderContinuous", 0.1, 0.05),
+        ("BipedalWalker-v3", 0.05, 0.025),
     ],
 )
-def test_uniform_bounds_per_environment(env_id: str, bound: float) -> None:
+def test_uniform_bounds_per_environment(env_id: str, bound: float, std: float) -> None:
     kernel = design_kernel(env_id, "uniform")
     assert isinstance(kernel, UniformNoise) and kernel.bound == bound
     gaussian = design_kernel(env_id, "gaussian")
-    assert isinstance(gaussian, GaussianNoise) and gaussian.std == 0.5
+    assert isinstance(gaussian, GaussianNoise) and gaussian.std == std
 
 
 def test_minigrid_protocol_has_the_adversarial_rows_of_table_4() -> None:

@@ -86,15 +86,29 @@ def test_table3_a2c_minigrid_with_adam(env_id, expected):
 
 
 @pytest.mark.parametrize(
-    ("env_id", "expected"),
+    ("env_id", "expected", "zoo"),
     [
-        # Parallel Envs, Steps, gamma, alpha, Grad. Clip, Ratio Clip, Gae, Epochs, E. Coeff
-        ("MountainCarContinuous-v0", (1, 20_000, 0.9999, 3e-4, 5.0, 0.2, 0.9, 10, 0.00429)),
-        ("LunarLanderContinuous", (16, 1_000_000, 0.999, 3e-4, 0.5, 0.2, 0.98, 4, 0.01)),
-        ("BipedalWalker-v3", (32, 5_000_000, 0.999, 3e-4, 0.5, 0.18, 0.95, 10, 0.0)),
+        # Parallel Envs, Steps, gamma, alpha, Grad. Clip, Ratio Clip, Gae, Epochs, E. Coeff (the
+        # paper's rows), then the zoo's: n_steps, batch_size, vf_coef, gSDE, log_std_init, and
+        # whether rewards are normalised (the zoo's `normalize: true`)
+        (
+            "MountainCarContinuous-v0",
+            (1, 20_000, 0.9999, 3e-4, 5.0, 0.2, 0.9, 10, 0.00429),
+            (8, 256, 0.19, True, -3.29, True),
+        ),
+        (
+            "LunarLanderContinuous",
+            (16, 1_000_000, 0.999, 3e-4, 0.5, 0.2, 0.98, 4, 0.01),
+            (1024, 64, 0.5, False, 0.0, False),
+        ),
+        (
+            "BipedalWalker-v3",
+            (32, 5_000_000, 0.999, 3e-4, 0.5, 0.18, 0.95, 10, 0.0),
+            (2048, 64, 0.5, False, 0.0, True),
+        ),
     ],
 )
-def test_ppo_continuous_table(env_id, expected):
+def test_ppo_continuous_table(env_id, expected, zoo):
     from stable_baselines3.common.vec_env import VecNormalize
 
     config, model = _built("ppo", env_id)
@@ -108,25 +122,56 @@ def test_ppo_continuous_table(env_id, expected):
         epochs,
         ent,
     )
-    assert model.n_steps == 2048  # no Rollout row: SB3's default
-    assert isinstance(model.get_env(), VecNormalize)
+    n_steps, batch_size, vf_coef, use_sde, log_std_init, norm_reward = zoo
+    assert (model.n_steps, model.batch_size, model.vf_coef) == (n_steps, batch_size, vf_coef)
+    assert model.use_sde is use_sde
+    assert model.policy.log_std.detach().mean().item() == pytest.approx(log_std_init)
+    normalizer = model.get_env()
+    assert isinstance(normalizer, VecNormalize) and normalizer.norm_obs
+    assert normalizer.norm_reward is norm_reward
+    assert normalizer.gamma == (gamma if norm_reward else 0.99)  # the zoo's: the algorithm's
     layers = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
     assert [layer.out_features for layer in layers] == [64, 64]
     assert model.policy.activation_fn is torch.nn.ReLU
 
 
 @pytest.mark.parametrize(
-    ("env_id", "expected"),
+    ("env_id", "expected", "zoo"),
     [
-        # Steps, gamma, alpha, tau, Train Freq., Grad. Steps, MLP Arch
-        ("MountainCarContinuous-v0", (50_000, 0.9999, 3e-4, 0.01, 32, 32, [64, 64])),
-        ("LunarLanderContinuous", (500_000, 0.99, 7.3e-4, 0.01, 1, 1, [400, 300])),
-        ("BipedalWalker-v3", (500_000, 0.98, 7.3e-4, 0.01, 64, 64, [400, 300])),
+        # Steps, gamma, alpha, tau, Train Freq., Grad. Steps, MLP Arch (the paper's rows), then
+        # the zoo's: buffer_size, batch_size, ent_coef, learning_starts, gSDE
+        (
+            "MountainCarContinuous-v0",
+            (50_000, 0.9999, 3e-4, 0.01, 32, 32, [64, 64]),
+            (50_000, 512, 0.1, 0, True),
+        ),
+        (
+            "LunarLanderContinuous",
+            (500_000, 0.99, 7.3e-4, 0.01, 1, 1, [400, 300]),
+            (1_000_000, 256, "auto", 10_000, False),
+        ),
+        (
+            "BipedalWalker-v3",
+            (500_000, 0.98, 7.3e-4, 0.01, 64, 64, [400, 300]),
+            (300_000, 256, "auto", 10_000, True),
+        ),
     ],
 )
-def test_sac_continuous_table(env_id, expected):
+def test_sac_continuous_table(env_id, expected, zoo):
+    from stable_baselines3.common.vec_env import VecNormalize
+
     config, model = _built("sac", env_id)
     steps, gamma, lr, tau, train_freq, gradient_steps, arch = expected
+    buffer_size, batch_size, ent_coef, learning_starts, use_sde = zoo
+    assert (model.buffer_size, model.batch_size) == (buffer_size, batch_size)
+    assert (model.ent_coef, model.learning_starts, model.use_sde) == (
+        ent_coef,
+        learning_starts,
+        use_sde,
+    )
+    normalizer = model.get_env()
+    assert isinstance(normalizer, VecNormalize) and normalizer.norm_obs
+    assert not normalizer.norm_reward  # the zoo does not normalise SAC; the paper: observations
     assert config["hyperparams"]["n_timesteps"] == steps
     assert (model.gamma, model.learning_rate, model.tau) == (gamma, lr, tau)
     assert model.train_freq.frequency == train_freq
@@ -185,3 +230,20 @@ def test_sa_ppo_gets_kappa_and_attack_options():
     assert model.kappa == 0.1
     assert model.attack_steps == 2  # the quick preset's training attack
     assert model.n_epochs == 10 and model.ent_coef == 0.0
+
+
+@pytest.mark.parametrize(
+    ("env_id", "bound", "std"),
+    [
+        ("MountainCarContinuous-v0", 0.1, 0.05),
+        ("LunarLanderContinuous", 0.1, 0.05),
+        ("BipedalWalker-v3", 0.05, 0.025),
+        (LAVAGAP, 2.0, 0.5),
+    ],
+)
+def test_gaussian_kernel_is_half_the_bound_on_continuous_tasks(env_id, bound, std):
+    """The authors' code's scale on the continuous tasks (docs/design-notes.md); MiniGrid keeps
+    the paper's 0.5."""
+    config, model = _built("lr_ppo_kg", env_id)
+    assert config["noise"] == {"uniform_bound": bound, "gaussian_std": std}
+    assert model.robustness.kernel.std == std

@@ -23,8 +23,19 @@ PAPER_UNIFORM_BOUNDS: dict[str, float] = {
     "BipedalWalker": 0.05,
 }
 
-#: Standard deviation of the Gaussian kernel T~^g, "N(0, 0.5)" in the paper (DESIGN.md).
+#: Standard deviation of the Gaussian kernel T~^g, "N(0, 0.5)" in the paper (DESIGN.md); the
+#: MiniGrid tasks use it.
 PAPER_GAUSSIAN_STD: float = 0.5
+
+#: Standard deviation of T~^g on the continuous tasks: half the uniform bound, the scale of the
+#: authors' released code (its Gaussian noise is ``N(0, 0.5)`` times the bound). The paper's
+#: N(0, 0.5) on normalised observations would be 5 to 10 times the uniform bounds there, while its
+#: Table 4 shows T2 no harsher than T1 (evidence and decision: docs/design-notes.md).
+CONTINUOUS_GAUSSIAN_STD: dict[str, float] = {
+    "MountainCar": 0.05,
+    "LunarLander": 0.05,
+    "BipedalWalker": 0.025,
+}
 
 #: Radii of the KL attack T_adv^eps (Appendix C, Table 4; L2 ball).
 PAPER_ADVERSARIAL_EPS: tuple[float, ...] = (0.5, 1.0, 2.0)
@@ -52,11 +63,13 @@ def env_family(env_id: str) -> str:
 
 
 def kernel_sizes(env_id: str) -> tuple[float, float]:
-    """``(uniform bound b, Gaussian std)`` for ``env_id``: the paper's (Appendix C), or
-    :data:`TOY_KERNELS`' for a toy task."""
+    """``(uniform bound b, Gaussian std)`` for ``env_id``: the paper's (Appendix C; on the
+    continuous tasks the std of :data:`CONTINUOUS_GAUSSIAN_STD`), or :data:`TOY_KERNELS`' for a
+    toy task."""
     if env_id in TOY_KERNELS:
         return TOY_KERNELS[env_id]
-    return PAPER_UNIFORM_BOUNDS[env_family(env_id)], PAPER_GAUSSIAN_STD
+    family = env_family(env_id)
+    return PAPER_UNIFORM_BOUNDS[family], CONTINUOUS_GAUSSIAN_STD.get(family, PAPER_GAUSSIAN_STD)
 
 
 def design_kernel(env_id: str, kind: str = "uniform") -> Perturbation:
