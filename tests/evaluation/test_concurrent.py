@@ -71,3 +71,33 @@ def test_bad_arguments_raise(cartpole_ppo) -> None:
         evaluate_protocol(cartpole_ppo, make_vec(2), {})
     with pytest.raises(ValueError, match="Perturbation"):
         evaluate_protocol(cartpole_ppo, make_vec(2), {"x": lambda o: o})
+
+
+def test_one_loop_evaluate_is_a_protocol_of_one_condition(cartpole_ppo) -> None:
+    """evaluate and evaluate_protocol are the same roll-out: one condition alone equals that
+    condition in a one-condition protocol, attack included."""
+    for perturbation in (None, UniformNoise(0.5), KLAttack(1.0)):
+        alone = evaluate(cartpole_ppo, make_vec(3), perturbation, n_episodes=4, seed=3)
+        protocol = evaluate_protocol(
+            cartpole_ppo, make_vec(3), {"only": perturbation}, n_episodes=4, seed=3
+        )
+        np.testing.assert_array_equal(alone.returns, protocol["only"].returns)
+        np.testing.assert_array_equal(alone.lengths, protocol["only"].lengths)
+
+
+def test_several_conditions_need_per_slot_seeds(cartpole_ppo) -> None:
+    """A VecEnv whose slots cannot be seeded one by one (not a DummyVecEnv) runs one condition
+    (consecutive seeds, VecEnv.seed) but refuses several side by side, saying why."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([lambda: gym.make("CartPole-v1")] * 2, start_method="fork")
+    try:
+        alone = evaluate(cartpole_ppo, venv, n_episodes=2, seed=5)
+        reference = evaluate(cartpole_ppo, make_vec(2), n_episodes=2, seed=5)
+        np.testing.assert_array_equal(alone.returns, reference.returns)
+        with pytest.raises(ValueError, match="DummyVecEnv"):
+            evaluate_protocol(
+                cartpole_ppo, venv, {"clean": None, "T1": UniformNoise(0.5)}, n_episodes=1
+            )
+    finally:
+        venv.close()

@@ -1,8 +1,8 @@
 """Roll-outs under a disturbance and paired estimates of the robustness regret rho."""
 
-from lrpg.evaluation.concurrent import evaluate_protocol
 from lrpg.evaluation.regret import RegretEstimate, paired_t_interval, robustness_regret_estimate
-from lrpg.evaluation.rollout import EvaluationResult, evaluate
+from lrpg.evaluation.results import EvaluationResult
+from lrpg.evaluation.rollout import evaluate, evaluate_protocol
 
 __all__ = [
     "evaluate",
