@@ -233,3 +233,22 @@ def test_attack_as_design_kernel_receives_the_policy() -> None:
     ).learn(128)
     assert seen and all(p is model.policy for p in seen)
     assert model.logger.name_to_value["train/robust_loss"] >= 0.0
+
+
+def test_non_finite_observations_stop_training_with_a_message_naming_them() -> None:
+    import gymnasium as gym
+
+    class InfAfterThree(gym.Wrapper):
+        def reset(self, **kwargs):  # type: ignore[no-untyped-def]
+            self.t = 0
+            return self.env.reset(**kwargs)
+
+        def step(self, action):  # type: ignore[no-untyped-def]
+            obs, *rest = self.env.step(action)
+            self.t += 1
+            return (np.full_like(obs, np.inf) if self.t >= 3 else obs, *rest)
+
+    env = make_vec_env(lambda: InfAfterThree(LavaCorridor()), n_envs=1, seed=0)
+    model = LRPPO("MlpPolicy", env, robustness=KT(UniformNoise(0.5)), **SMALL)
+    with pytest.raises(ValueError, match="inf.*observation"):
+        model.learn(64)

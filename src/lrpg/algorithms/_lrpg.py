@@ -30,6 +30,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.type_aliases import RolloutBufferSamples
+from stable_baselines3.common.vec_env import VecCheckNan, VecEnvWrapper
 from torch.nn import functional as F
 
 from lrpg.lexicographic import LexicographicConfig, LexicographicState
@@ -151,6 +152,23 @@ class LexicographicMixin:
         """True once the warm-up (``warmup_fraction`` of this ``learn`` call's total steps) is over."""
         total = getattr(self, "_total_timesteps", 0)
         return self.lexicographic_state.robust_active(self.num_timesteps, total)
+
+    def guard_observations(self) -> None:
+        """Wrap the training env in SB3's ``VecCheckNan`` (raising) unless it is there already.
+
+        Called by ``learn``: a NaN or an infinity in an observation, reward or action then stops
+        training with SB3's message saying which it was and where it came from, instead of an
+        error from inside the policy's distribution. The check only reads the arrays, so the
+        training run is unchanged (bit for bit).
+        """
+        env = getattr(self, "env", None)
+        layer = env
+        while layer is not None:
+            if isinstance(layer, VecCheckNan):
+                return
+            layer = layer.venv if isinstance(layer, VecEnvWrapper) else None
+        if env is not None:
+            self.env = VecCheckNan(env, raise_exception=True)
 
     # ------------------------------------------------------------------ K1 and lambda (eq. 1)
 

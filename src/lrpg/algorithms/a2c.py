@@ -234,6 +234,7 @@ class LRA2C(LexicographicMixin, A2C):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfLRA2C:
+        self.guard_observations()  # non-finite observations stop training, named
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

@@ -306,6 +306,7 @@ class LRPPO(LexicographicMixin, PPO):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfLRPPO:
+        self.guard_observations()  # non-finite observations stop training, named
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,

@@ -316,6 +316,7 @@ class LRSAC(LexicographicMixin, SAC):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfLRSAC:
+        self.guard_observations()  # non-finite observations stop training, named
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
