@@ -114,7 +114,7 @@ def test_kt_continuous_uses_mean_actions_and_tanh_for_sac() -> None:
 
 
 def test_policy_output_rejects_unknown_policy() -> None:
-    with pytest.raises(ValueError, match="output_fn"):
+    with pytest.raises(ValueError, match="actor-critic policy"):
         policy_output(object(), th.zeros(1, 1))
 
 

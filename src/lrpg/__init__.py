@@ -6,6 +6,7 @@ Learning via Lexicographic Objectives" (L4DC 2024).
 Layers (lower never imports higher):
 
 * :mod:`lrpg.theory` -- the exact tabular DOMDP engine (numpy only).
+* :mod:`lrpg.policy_adapter` -- what an SB3 policy computes at an observation (one adapter).
 * :mod:`lrpg.disturbances` -- noise kernels and adversarial attacks.
 * :mod:`lrpg.lexicographic`, :mod:`lrpg.objectives`, :mod:`lrpg.algorithms` -- LRPG on SB3.
 * :mod:`lrpg.evaluation` -- roll-outs under a perturbation, regret estimates.
@@ -18,7 +19,25 @@ Heavy names (anything that needs torch) are imported lazily, so ``import lrpg`` 
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the real names, for type checkers and editors (resolved lazily at run time)
+    from lrpg.algorithms import LRA2C, LRPPO, LRSAC, SAPPO
+    from lrpg.disturbances import (
+        CriticAttack,
+        CustomNoise,
+        GaussianNoise,
+        KLAttack,
+        MatrixKernel,
+        NoisyObservation,
+        Perturbation,
+        RandomAttack,
+        UniformNoise,
+    )
+    from lrpg.evaluation import evaluate, evaluate_protocol, robustness_regret_estimate
+    from lrpg.lexicographic import LexicographicConfig, LexicographicState
+    from lrpg.nets import MiniGridCNN
+    from lrpg.objectives import KD, KT
 
 __version__ = "0.1.0"
 
@@ -50,7 +69,31 @@ _LAZY: dict[str, str] = {
     "MiniGridCNN": "lrpg.nets",
 }
 
-__all__ = ["__version__", *_LAZY]
+__all__ = [
+    "__version__",
+    "Perturbation",
+    "UniformNoise",
+    "GaussianNoise",
+    "CustomNoise",
+    "MatrixKernel",
+    "KLAttack",
+    "RandomAttack",
+    "CriticAttack",
+    "NoisyObservation",
+    "evaluate",
+    "robustness_regret_estimate",
+    "evaluate_protocol",
+    "LexicographicState",
+    "LexicographicConfig",
+    "KT",
+    "KD",
+    "LRA2C",
+    "LRPPO",
+    "LRSAC",
+    "SAPPO",
+    "MiniGridCNN",
+]
+assert set(__all__) == {"__version__", *_LAZY}  # one list of public names
 
 
 def __getattr__(name: str) -> Any:

@@ -44,9 +44,6 @@ from lrpg.policy_adapter import policy_output
 #: The deprecated ``KT(target=...)`` words, as the side that carries the gradient.
 _TARGET_TO_GRADIENT = {"paper": "clean", "clean": "disturbed"}
 
-#: ``output_fn(policy, obs) -> tensor (batch, k)``: what K_T compares (probabilities or mean actions).
-OutputFn = Callable[[Any, torch.Tensor], torch.Tensor]
-
 
 @dataclass
 class RobustLoss:
@@ -96,12 +93,10 @@ def disturb(
     return y.detach()
 
 
-def _outputs(output_fn: OutputFn, policy: Any, obs: torch.Tensor, grad: bool) -> torch.Tensor:
-    """``output_fn(policy, obs)``, without building a graph when ``grad`` is False (cheaper)."""
-    if grad:
-        return output_fn(policy, obs)
-    with torch.no_grad():
-        return output_fn(policy, obs)
+def _outputs(policy: Any, obs: torch.Tensor, grad: bool) -> torch.Tensor:
+    """``policy_output(policy, obs)``, without building a graph when ``grad`` is False (cheaper)."""
+    with torch.set_grad_enabled(grad):
+        return policy_output(policy, obs)
 
 
 def _check_clean(clean: torch.Tensor, obs: torch.Tensor, name: str) -> torch.Tensor:
@@ -141,8 +136,6 @@ class KT:
     >>> objective.distance(out_x, out_y)  # 1/2 * (0.25 + 0.25)
     tensor([0.2500])
     """
-
-    requires_q: bool = False
 
     def __init__(
         self,
@@ -218,7 +211,6 @@ class KT:
         policy: Any,
         obs: torch.Tensor,
         generator: torch.Generator | None = None,
-        output_fn: OutputFn | None = None,
         clean_output: torch.Tensor | None = None,
     ) -> RobustLoss:
         """K_T on a batch: ``mean_x 1/2 sum_u (pi(x,u) - pi(y,u))^2`` with ``y = kernel(x)``.
@@ -229,17 +221,15 @@ class KT:
         :param policy: the SB3 policy (or SAC actor) whose outputs are compared.
         :param obs: observations ``x`` of shape ``(batch, *obs_shape)``.
         :param generator: torch generator for the kernel's noise (reproducibility).
-        :param output_fn: ``callable(policy, obs) -> (batch, k)``; defaults to :func:`policy_output`.
-        :param clean_output: ``output_fn(policy, obs)`` when the caller has it already (e.g. from
+        :param clean_output: ``policy_output(policy, obs)`` when the caller has it already (e.g. from
             the forward pass of its own loss, with its graph); saves one forward pass.
         """
-        output_fn = output_fn or policy_output
         y = disturb(self.kernel, obs, policy, generator)
         if clean_output is None:
-            out_x = _outputs(output_fn, policy, obs, grad=self.grad_clean)
+            out_x = _outputs(policy, obs, grad=self.grad_clean)
         else:
             out_x = _check_clean(clean_output, obs, "clean_output")
-        out_y = _outputs(output_fn, policy, y, grad=self.grad_disturbed)
+        out_y = _outputs(policy, y, grad=self.grad_disturbed)
         return self.loss_from_outputs(out_x, out_y)
 
 
@@ -253,8 +243,6 @@ class KD:
     :param gradient: the side that carries the gradient, as for :class:`KT`: ``"disturbed"``
         (pi(y), default), ``"clean"`` (pi(x)) or ``"both"``.
     """
-
-    requires_q: bool = True
 
     def __init__(
         self, kernel: Perturbation, gradient: Literal["disturbed", "clean", "both"] = "disturbed"
@@ -328,8 +316,8 @@ class KD:
         """
         y = disturb(self.kernel, obs, policy, generator)
         if clean_probs is None:
-            probs_x = _outputs(policy_output, policy, obs, grad=self.grad_clean)
+            probs_x = _outputs(policy, obs, grad=self.grad_clean)
         else:
             probs_x = _check_clean(clean_probs, obs, "clean_probs")
-        probs_y = _outputs(policy_output, policy, y, grad=self.grad_disturbed)
+        probs_y = _outputs(policy, y, grad=self.grad_disturbed)
         return self.loss_from_outputs(probs_x, probs_y, q_values)

@@ -252,11 +252,11 @@ def _categorical_probs(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Te
 
 
 def policy_output(policy: Any, obs: torch.Tensor) -> torch.Tensor:
-    """Default ``output_fn``: probabilities or mean actions of ``policy`` at ``obs``.
+    """What K_T compares: the probabilities or mean actions of ``policy`` at ``obs``.
 
     Works with SB3's actor-critic policies (anything with ``get_distribution``) and with SAC's
     ``Actor`` (anything with ``get_action_dist_params``; the mean is tanh-squashed as SAC's
-    actions are). Pass your own ``output_fn`` for other policy types. SB3 actor-critic policies
+    actions are). SB3 actor-critic policies
     with a Categorical distribution and upstream's ``get_distribution`` take a shorter path
     with the same result (:func:`_categorical_probs`).
     """
@@ -275,7 +275,7 @@ def policy_output(policy: Any, obs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(mean_actions)
     raise ValueError(
         f"policy of type {type(policy).__name__} has neither get_distribution nor get_action_dist_params; "
-        "pass output_fn=callable(policy, obs) -> tensor"
+        "K_T needs an SB3 actor-critic policy (PPO, A2C) or SAC's actor"
     )
 
 

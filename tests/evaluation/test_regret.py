@@ -112,7 +112,7 @@ def test_interval_covers_the_exact_regret_of_the_theory_engine(tabular_case) -> 
         seed=0,
         n_envs=100,
     )
-    assert estimate.covers(exact), (exact, estimate.low, estimate.high)
+    assert estimate.low <= exact <= estimate.high, (exact, estimate.low, estimate.high)
     assert estimate.low > 0 and (estimate.high - estimate.low) / 2 < exact / 10
     # the clean mean estimates J(pi) as well
     j = theory.evaluate(mdp, pi).J
@@ -143,7 +143,7 @@ def test_interval_coverage_rate_is_about_95_percent(tabular_case) -> None:
     rho in 90-99 of them (the binomial 99% range of a 95% coverage)."""
     mdp, model, pi = tabular_case
     exact = theory.robustness_regret(mdp, pi)
-    covered = sum(
+    estimates = [
         robustness_regret_estimate(
             model,
             lambda: TabularDOMDPEnv(mdp),
@@ -151,7 +151,8 @@ def test_interval_coverage_rate_is_about_95_percent(tabular_case) -> None:
             n_episodes=500,
             seed=10_000 * k,
             n_envs=100,
-        ).covers(exact)
+        )
         for k in range(100)
-    )
+    ]
+    covered = sum(e.low <= exact <= e.high for e in estimates)
     assert 90 <= covered <= 99

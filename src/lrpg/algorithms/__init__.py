@@ -6,7 +6,13 @@ Names are resolved lazily so that importing one algorithm does not import the ot
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the real classes, for type checkers and editors (resolved lazily at run time)
+    from lrpg.algorithms.a2c import LRA2C
+    from lrpg.algorithms.ppo import LRPPO
+    from lrpg.algorithms.sac import LRSAC
+    from lrpg.algorithms.sappo import SAPPO
 
 _LAZY: dict[str, str] = {
     "LRA2C": "lrpg.algorithms.a2c",
@@ -15,7 +21,8 @@ _LAZY: dict[str, str] = {
     "SAPPO": "lrpg.algorithms.sappo",
 }
 
-__all__ = list(_LAZY)
+__all__ = ["LRA2C", "LRPPO", "LRSAC", "SAPPO"]
+assert set(__all__) == set(_LAZY)  # one list of public names
 
 
 def __getattr__(name: str) -> Any:

@@ -42,10 +42,6 @@ class RegretEstimate:
     perturbed: EvaluationResult
     method: str = "paired t-interval"
 
-    def covers(self, value: float) -> bool:
-        """Whether ``value`` lies in ``[low, high]``."""
-        return self.low <= value <= self.high
-
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (the per-episode returns under ``clean`` and ``perturbed``)."""
         return {
