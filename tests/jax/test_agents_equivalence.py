@@ -12,6 +12,7 @@ and, at the end, every parameter, to ``rtol=1e-4``.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -237,7 +238,7 @@ def test_weight_conversion_round_trip_and_forward(observations: np.ndarray) -> N
 
 def test_init_matches_sb3_scales() -> None:
     """Orthogonal init with SB3's gains: W^T W = gain^2 I on the smaller side, zero biases."""
-    params = ActorCritic((3, 7, 7), 7, q_head=True).init(jax.random.key(0))
+    params = jax.jit(ActorCritic((3, 7, 7), 7, q_head=True).init)(jax.random.key(0))
     for name, gain in (("conv0", 2**0.5), ("conv2", 2**0.5), ("action", 0.01), ("value", 1.0)):
         w = np.asarray(params[name]["kernel"])
         gram = w.T @ w if w.shape[0] >= w.shape[1] else w @ w.T
@@ -476,12 +477,16 @@ def test_lra2c_kd(observations: np.ndarray, gradient: str, active: bool) -> None
 def test_disturb_kernels_statistics() -> None:
     x = jnp.zeros((2000, 3, 7, 7))
     key = jax.random.key(0)
-    u = np.asarray(losses.disturb(losses.RobustConfig(kernel="uniform", scale=2.0), key, x))
+
+    def draw(robust):  # noqa: ANN001, ANN202
+        return np.asarray(jax.jit(partial(losses.disturb, robust))(key, x))
+
+    u = draw(losses.RobustConfig(kernel="uniform", scale=2.0))
     assert -2.0 <= u.min() < -1.99 and 1.99 < u.max() <= 2.0
     assert abs(u.mean()) < 0.01 and abs(u.var() - 4.0 / 3.0) < 0.01
-    g = np.asarray(losses.disturb(losses.RobustConfig(kernel="gaussian", scale=0.5), key, x))
+    g = draw(losses.RobustConfig(kernel="gaussian", scale=0.5))
     assert abs(g.mean()) < 0.01 and abs(g.std() - 0.5) < 0.005
-    c = losses.disturb(losses.RobustConfig(kernel="gaussian", scale=0.5, clip=(0.0, 10.0)), key, x)
+    c = draw(losses.RobustConfig(kernel="gaussian", scale=0.5, clip=(0.0, 10.0)))
     assert float(c.min()) == 0.0
 
 
