@@ -125,6 +125,7 @@ PRESET_TYPES: dict[str, tuple[type, ...]] = {
     "protocol": (dict,),
     "hyperparams": (dict,),
     "method_options": (dict,),
+    "groups": (list,),
 }
 
 

@@ -1,7 +1,7 @@
 """Sweeps: methods x environments x seeds, run in parallel and resumable.
 
 A sweep directory holds ``sweep.yaml`` (what was asked: preset, methods, environments, seeds,
-overrides, tolerances) and one run directory per run, named ``<env>__<method>__s<seed>`` (with
+overrides, tolerances, further method x environment groups) and one run directory per run, named ``<env>__<method>__s<seed>`` (with
 the tolerance axis, ``<env>__<method>-tol<tolerance>__s<seed>`` for the lexicographic methods:
 :mod:`~lrpg.experiments.tolerances`). Starting a sweep
 again in the same directory resumes it: finished runs are skipped, trained ones only evaluated,
@@ -53,12 +53,19 @@ class SweepSpec:
     overrides: list[str] = field(default_factory=list)
     #: the tolerance axis: each lexicographic method runs once per tolerance (empty: no axis)
     tolerances: list[float] = field(default_factory=list)
+    #: further ``{"methods": [...], "envs": [...]}`` products run besides ``methods x envs``
+    #: (the ``paper`` preset's Table 4 beside Table 1); taken from the preset when neither
+    #: ``methods`` nor ``envs`` is given
+    groups: list[dict[str, list[str]]] = field(default_factory=list)
 
     def resolved(self) -> SweepSpec:
         """This spec with the preset's defaults filled in and ``sa_ppo`` expanded."""
         preset = get_preset(self.preset)
         methods = list(self.methods or preset.get("methods", []))
         kappas = preset.get("sa_ppo_kappas", [0.1, 1.0, 2.0])
+        groups = self.groups
+        if not groups and not self.methods and not self.envs:
+            groups = preset.get("groups", [])
         spec = SweepSpec(
             preset=self.preset,
             methods=expand_methods(methods, kappas),
@@ -66,11 +73,29 @@ class SweepSpec:
             seeds=list(self.seeds or preset.get("seeds", [])),
             overrides=list(self.overrides),
             tolerances=validate_tolerances(self.tolerances),
+            groups=[_resolve_group(group, kappas, i) for i, group in enumerate(groups)],
         )
         validate_sweep(spec.methods, spec.envs, spec.seeds)
+        for group in spec.groups:
+            validate_sweep(group["methods"], group["envs"], spec.seeds)
+        pairs = spec.pairs()
+        repeated = sorted({pair for pair in pairs if pairs.count(pair) > 1})
+        if repeated:
+            raise ValueError(
+                f"groups: (environment, method) pairs {repeated} are planned more than once; "
+                "a group must not repeat the main methods x envs nor another group"
+            )
         if spec.tolerances:
             check_no_tolerance_override(spec.overrides)
         return spec
+
+    def pairs(self) -> list[tuple[str, str]]:
+        """``(environment, method)`` of every planned run family: ``envs x methods`` first,
+        then each group's product."""
+        pairs = [(env_id, method) for env_id in self.envs for method in self.methods]
+        for group in self.groups:
+            pairs += [(env_id, method) for env_id in group["envs"] for method in group["methods"]]
+        return pairs
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -81,7 +106,25 @@ class SweepSpec:
             "overrides": list(self.overrides),
             # only with the axis, so that sweeps without it keep their sweep.yaml
             **({"tolerances": list(self.tolerances)} if self.tolerances else {}),
+            **({"groups": [dict(group) for group in self.groups]} if self.groups else {}),
         }
+
+
+def _resolve_group(group: Any, kappas: Sequence[float], index: int) -> dict[str, list[str]]:
+    """A preset group with ``sa_ppo`` expanded; errors name ``groups[index]``."""
+    if (
+        not isinstance(group, Mapping)
+        or set(group) != {"methods", "envs"}
+        or not all(isinstance(group[key], list) for key in group)
+    ):
+        raise ValueError(
+            f"groups[{index}] must be a mapping with exactly 'methods' and 'envs' lists, "
+            f"got {group!r}"
+        )
+    return {
+        "methods": expand_methods(group["methods"], kappas),
+        "envs": list(group["envs"]),
+    }
 
 
 def run_name(method: str, env_id: str, seed: int) -> str:
@@ -102,8 +145,7 @@ def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
             run_name(variant, env_id, seed),
             _resolve_variant(method, env_id, seed, spec, tolerance),
         )
-        for env_id in spec.envs
-        for method in spec.methods
+        for env_id, method in spec.pairs()
         for variant, tolerance in run_variants(method, spec.tolerances)
         for seed in spec.seeds
     ]

@@ -4,14 +4,22 @@
 # hyperparams: {<algo>: {<env id>: {key: value}}} overrides configs/<algo>.yaml.
 # protocol: overrides lrpg.experiments.protocol.DEFAULT_PROTOCOL.
 # method_options: {<method or sa_ppo>: {...}} overrides a method's options.
+# groups: [{methods: [...], envs: [...]}] further products run besides methods x envs when a
+# sweep names neither --methods nor --envs.
 
 paper:
   description: >-
     The paper's scale (Section 6, Appendix C): Tables 3 and 6 and the continuous-control tables
     as they are, 10 agents per method, 50 evaluation episodes per condition, SA-PPO with
-    kappa in {0.1, 1, 2} (best per entry).
+    kappa in {0.1, 1, 2} (best per entry). Table 1 and the adversarial table (the eight
+    discrete-control methods on the three MiniGrid tasks) and, as a group, Table 4 (PPO, LR-PPO,
+    SA-PPO, SAC, LR-SAC with both kernels on the three continuous tasks). --methods or --envs select one
+    product of methods and environments instead.
   methods: [ppo, lr_ppo_ku, lr_ppo_kg, sa_ppo, a2c, lr_a2c_ku, lr_a2c_kg, lr_a2c_kd]
   envs: [MiniGrid-LavaGapS6-v0, MiniGrid-LavaCrossingS9N1-v0, MiniGrid-Dynamic-Obstacles-6x6-v0]
+  groups:
+    - methods: [ppo, lr_ppo_ku, lr_ppo_kg, sa_ppo, sac, lr_sac_ku, lr_sac_kg]
+      envs: [MountainCarContinuous-v0, LunarLanderContinuous, BipedalWalker-v3]
   seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
   sa_ppo_kappas: [0.1, 1.0, 2.0]
   protocol:
@@ -56,3 +64,19 @@ tradeoff-toy:
     lr_ppo_ku:
       lexicographic: {beta1: 0.05, beta2: 1.0}
       kt_gradient: clean
+
+continuous-quick:
+  description: >-
+    Table 4's PPO rows at the size of a 2-core machine (measured in docs/results.md): PPO and
+    LR-PPO(K_T^u) on MountainCarContinuous (the paper's full 20k steps) and
+    LunarLanderContinuous (300k steps instead of 1M), 2 agents per method, 20 evaluation
+    episodes per condition (clean, T1, T2). Only the step count changes: every other
+    hyperparameter is the zoo-completed continuous table's.
+  methods: [ppo, lr_ppo_ku]
+  envs: [MountainCarContinuous-v0, LunarLanderContinuous]
+  seeds: [0, 1]
+  protocol:
+    n_episodes: 20
+  hyperparams:
+    ppo:
+      LunarLanderContinuous: {n_timesteps: 300000}
