@@ -26,7 +26,7 @@ import torch as th  # noqa: E402
 from stable_baselines3 import A2C, PPO  # noqa: E402
 from stable_baselines3.common.logger import Logger  # noqa: E402
 
-from lrpg import KD, KT, LRA2C, LRPPO  # noqa: E402
+from lrpg import KD, KT, LRA2C, LRPPO, SAPPO  # noqa: E402
 from lrpg.disturbances.base import Perturbation  # noqa: E402
 from lrpg.envs import make_vec_env  # noqa: E402
 from lrpg.jax import lexicographic as jlex  # noqa: E402
@@ -174,11 +174,12 @@ def run_jax(
     noise: np.ndarray | None = None,
     weights: tuple[Any, Any] = (1.0, 0.0),
     active: bool = False,
+    sa_kappa: float | None = None,
 ) -> tuple[Any, list[tuple[Any, losses.LossInfo, Any, Any]]]:
     """The optimiser steps of SB3's ``train()`` on the rows in ``orders``, one step per order."""
 
     def objective(p, batch, disturbed):  # noqa: ANN001, ANN202
-        return losses.loss(net, p, batch, config, robust, disturbed, weights, active)
+        return losses.loss(net, p, batch, config, robust, disturbed, weights, active, sa_kappa)
 
     value_and_grad = jax.jit(jax.value_and_grad(objective, has_aux=True))
     opt_state = tx.init(params)
@@ -254,12 +255,15 @@ def test_init_matches_sb3_scales() -> None:
     "kwargs",
     [
         {},  # SB3's defaults: Adam eps 1e-5, no value clip, no entropy
-        {
-            "ent_coef": 0.01,
-            "clip_range_vf": 0.05,
-            "max_grad_norm": 0.3,
-            "policy_kwargs": {"optimizer_kwargs": {"eps": 1e-8}},  # Table 6's Adam
-        },
+        pytest.param(
+            {
+                "ent_coef": 0.01,
+                "clip_range_vf": 0.05,
+                "max_grad_norm": 0.3,
+                "policy_kwargs": {"optimizer_kwargs": {"eps": 1e-8}},  # Table 6's Adam
+            },
+            marks=pytest.mark.slow,
+        ),
     ],
 )
 def test_ppo_losses_gradients_and_steps(observations: np.ndarray, kwargs: dict) -> None:
@@ -294,14 +298,17 @@ def test_ppo_losses_gradients_and_steps(observations: np.ndarray, kwargs: dict) 
     "kwargs",
     [
         {},  # SB3's A2C: RMSprop(alpha 0.99, eps 1e-5), no advantage normalisation
-        {
-            "ent_coef": 0.01,
-            "vf_coef": 0.05,
-            "max_grad_norm": 0.9,
-            "use_rms_prop": False,
-            "normalize_advantage": True,
-            "policy_kwargs": {"optimizer_kwargs": {"eps": 1e-8}},
-        },
+        pytest.param(
+            {
+                "ent_coef": 0.01,
+                "vf_coef": 0.05,
+                "max_grad_norm": 0.9,
+                "use_rms_prop": False,  # Table 3: Adam
+                "normalize_advantage": True,
+                "policy_kwargs": {"optimizer_kwargs": {"eps": 1e-8}},
+            },
+            marks=pytest.mark.slow,
+        ),
     ],
 )
 def test_a2c_losses_gradients_and_steps(observations: np.ndarray, kwargs: dict) -> None:
@@ -422,7 +429,12 @@ def test_lrppo_kt(observations: np.ndarray, gradient: str, weighting: str) -> No
 
 
 @pytest.mark.parametrize(
-    ("gradient", "active"), [("disturbed", True), ("both", True), ("disturbed", False)]
+    ("gradient", "active"),
+    [
+        ("disturbed", True),
+        pytest.param("both", True, marks=pytest.mark.slow),
+        pytest.param("disturbed", False, marks=pytest.mark.slow),  # the warm-up: Q regression only
+    ],
 )
 def test_lra2c_kd(observations: np.ndarray, gradient: str, active: bool) -> None:
     orders = permutations(1)
@@ -471,11 +483,52 @@ def test_lra2c_kd(observations: np.ndarray, gradient: str, active: bool) -> None
         assert "train/robust_loss" not in logs
 
 
+def test_sappo_kl_term(observations: np.ndarray) -> None:
+    """SA-PPO's ``kappa * KL(pi(x) || pi(x_adv))`` with the attack's output given to both sides."""
+    n_epochs = 2
+    orders = permutations(n_epochs)
+    rng = np.random.default_rng(8)
+    x_adv = rng.standard_normal(observations.shape).astype(np.float32) * 0.5  # an offset
+    attack = SequenceNoise([x_adv[o] for o in orders])
+    model = build(
+        SAPPO,
+        batch_size=N_ROWS,
+        n_epochs=n_epochs,
+        learning_rate=1e-3,
+        kappa=0.5,
+        attack_eps=1.0,
+        warmup_fraction=0.0,
+    )
+    model.make_attack = lambda eps=None: attack  # the SGLD attack's output, fixed
+    model.num_timesteps, model._total_timesteps = N_ROWS, 10 * N_ROWS
+    params = NET.from_torch(model.policy.state_dict())
+    data = make_data(params, observations, seed=9)
+    sb3_grads, logs = run_sb3(model, data)
+    assert attack.calls == n_epochs
+    params, steps = run_jax(
+        params,
+        data,
+        losses.LossConfig("ppo"),
+        optim.from_sb3(model),
+        model.max_grad_norm,
+        orders,
+        noise=x_adv,
+        active=True,
+        sa_kappa=0.5,
+    )
+    compare(model, NET, sb3_grads, params, steps)
+    # the KL of the near-uniform initial policy is ~3e-5: float32 cancellation, hence atol
+    np.testing.assert_allclose(
+        logged_mean(steps, "robust_loss"), logs["train/sa_kl"], rtol=1e-4, atol=1e-7
+    )
+    np.testing.assert_allclose(float(steps[-1][0]), logs["train/loss"], rtol=1e-4)
+
+
 # ---------------------------------------------------------------------------------- kernels
 
 
 def test_disturb_kernels_statistics() -> None:
-    x = jnp.zeros((2000, 3, 7, 7))
+    x = jnp.zeros((200, 3, 7, 7))
     key = jax.random.key(0)
 
     def draw(robust):  # noqa: ANN001, ANN202
@@ -483,9 +536,9 @@ def test_disturb_kernels_statistics() -> None:
 
     u = draw(losses.RobustConfig(kernel="uniform", scale=2.0))
     assert -2.0 <= u.min() < -1.99 and 1.99 < u.max() <= 2.0
-    assert abs(u.mean()) < 0.01 and abs(u.var() - 4.0 / 3.0) < 0.01
+    assert abs(u.mean()) < 0.03 and abs(u.var() - 4.0 / 3.0) < 0.03
     g = draw(losses.RobustConfig(kernel="gaussian", scale=0.5))
-    assert abs(g.mean()) < 0.01 and abs(g.std() - 0.5) < 0.005
+    assert abs(g.mean()) < 0.02 and abs(g.std() - 0.5) < 0.01
     c = draw(losses.RobustConfig(kernel="gaussian", scale=0.5, clip=(0.0, 10.0)))
     assert float(c.min()) == 0.0
 

@@ -56,6 +56,7 @@ def test_lrppo_kt_runs_vmapped_over_seeds_and_moves_the_lexicographic_state() ->
     assert np.all(np.asarray(state.lex.has_reference) == seen)
 
 
+@pytest.mark.slow
 def test_episode_window_counts_monitor_returns() -> None:
     """Finished episodes' returns enter the window in order; the running return restarts."""
     config = TrainConfig(

@@ -192,6 +192,7 @@ def loss(
     disturbed: jnp.ndarray | None = None,
     weights: tuple[Any, Any] = (1.0, 0.0),
     active: Any = False,
+    sa_kappa: float | None = None,
 ) -> tuple[jnp.ndarray, LossInfo]:
     """One minibatch's loss of SB3's PPO / A2C, or of LR-PPO / LR-A2C (eq. 8).
 
@@ -204,18 +205,24 @@ def loss(
     :param weights: eq. 8's ``(w_k1, w_robust)`` (:func:`lrpg.jax.lexicographic.weights`).
     :param active: whether the warm-up is over (a bool or a traced boolean); before, the
         weights are ``(1, 0)`` whatever ``weights`` says.
-    :return: ``(loss, info)``.
+    :param sa_kappa: SA-PPO instead of LRPG (:class:`lrpg.SAPPO`): the loss is PPO's plus
+        ``kappa * mean KL(pi(x) || pi(x_adv))`` where ``active``, with ``x_adv = disturbed``
+        (the attack's output, held fixed) and the gradient through both sides.
+    :return: ``(loss, info)``; with ``sa_kappa``, ``info.robust_loss`` is the KL.
     """
+    if sa_kappa is not None and robust is not None:
+        raise ValueError("loss takes robust (LRPG) or sa_kappa (SA-PPO), not both")
     obs = jnp.asarray(batch.observations, jnp.float32)
     n = obs.shape[0]
-    if robust is not None:
+    two_sided = robust is not None or sa_kappa is not None
+    if two_sided:
         if disturbed is None:
-            raise ValueError("loss with a robust term needs the disturbed observations")
+            raise ValueError("loss with a robust or SA term needs the disturbed observations")
         # the joint pass over [x, y], as LexicographicMixin.lrpg_evaluate takes it
         features = net.features(params, jnp.concatenate([obs, jnp.asarray(disturbed, jnp.float32)]))
         logits_all, values_all = net.heads(params, features)
         logits, values = logits_all[:n], values_all[:n]
-        _, probs_y = categorical(logits_all[n:])
+        log_probs_y, probs_y = categorical(logits_all[n:])
         features_x = features[:n]
     else:
         features_x = net.features(params, obs)
@@ -252,7 +259,11 @@ def loss(
     zero = jnp.float32(0.0)
     robust_loss, q_loss = zero, zero
     actor_loss = policy_loss + config.ent_coef * entropy_loss
-    if robust is None:
+    if sa_kappa is not None:
+        robust_loss = (probs_x * (log_probs - log_probs_y)).sum(axis=-1).mean()
+        sa_term = jnp.where(active, sa_kappa * robust_loss, 0.0)
+        total = actor_loss + config.vf_coef * value_loss + sa_term
+    elif robust is None:
         total = actor_loss + config.vf_coef * value_loss
     else:
         k1_weight = jnp.where(active, weights[0], 1.0)
