@@ -78,6 +78,8 @@ def _same_run(a: Path, b: Path) -> None:
         pd.testing.assert_frame_equal(
             pd.read_csv(x, skiprows=1)[columns], pd.read_csv(y, skiprows=1)[columns]
         )
+    curves = [(p / "curves.csv").read_text() for p in (a, b)]
+    assert curves[0] == curves[1] and curves[0].count("\n") > 3  # robustness curves too
     if (a / "progress.csv").stat().st_size:
         left, right = pd.read_csv(a / "progress.csv"), pd.read_csv(b / "progress.csv")
         same = [c for c in left.columns if not c.startswith("time/")]  # wall clock, iterations

@@ -396,10 +396,12 @@ def _logger_state(model: Any) -> dict[str, Any]:
 
 
 def _log_files(run_path: Path) -> list[str]:
-    """The run's CSV logs that a resumed run continues: progress.csv and monitor/*.csv."""
+    """The run's CSV logs that a resumed run continues: progress.csv, curves.csv and
+    monitor/*.csv."""
+    from lrpg.experiments.curves import CURVES_FILE
     from lrpg.experiments.rundir import MONITOR_DIR, PROGRESS_FILE
 
-    names = [PROGRESS_FILE] if (run_path / PROGRESS_FILE).is_file() else []
+    names = [name for name in (PROGRESS_FILE, CURVES_FILE) if (run_path / name).is_file()]
     monitor = run_path / MONITOR_DIR
     if monitor.is_dir():
         names += sorted(f"{MONITOR_DIR}/{p.name}" for p in monitor.glob("*.csv"))
@@ -526,7 +528,7 @@ def restore_logs(checkpoint: Path, run_path: Path, model: Any) -> None:
     checkpoint; the writers (already open, truncated) append from there."""
     from stable_baselines3.common.logger import CSVOutputFormat
 
-    from lrpg.experiments.rundir import PROGRESS_FILE
+    from lrpg.experiments.rundir import PROGRESS_FILE, atomic_write_bytes
 
     state = json.loads((checkpoint / CHECKPOINT_STATE).read_text())
     saved = {name: (checkpoint / CHECKPOINT_LOGS / name).read_text() for name in state["logs"]}
@@ -540,6 +542,12 @@ def restore_logs(checkpoint: Path, run_path: Path, model: Any) -> None:
                 output.file.flush()
                 header = text.split("\n", 1)[0]
                 output.keys = header.split(",") if header else []
+    from lrpg.experiments.curves import CURVES_FILE
+
+    if CURVES_FILE in saved:  # appended to by CurveEvaluator, which opens it each time
+        atomic_write_bytes(run_path / CURVES_FILE, saved[CURVES_FILE].encode("utf-8"))
+    else:
+        (run_path / CURVES_FILE).unlink(missing_ok=True)
     for env in _vec_chain(model.get_env())[-1].envs:
         monitor = next((layer for layer in _chain(env) if hasattr(layer, "results_writer")), None)
         writer = getattr(monitor, "results_writer", None)

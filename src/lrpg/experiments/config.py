@@ -380,6 +380,9 @@ def validate_ranges(config: Mapping[str, Any]) -> None:
 
 def _validate_protocol_ranges(protocol: Mapping[str, Any]) -> None:
     from lrpg.disturbances.attacks import METHODS, NORMS
+    from lrpg.experiments.curves import validate_curve_settings
+
+    validate_curve_settings(protocol)
 
     for key in ("n_episodes", "n_envs", "attack_steps"):
         if protocol[key] < 1:

@@ -53,6 +53,10 @@ PROTOCOL_TYPES: dict[str, tuple[type, ...]] = {
     "attack_norm": (str,),
     "attack_steps": (int,),
     "attack_method": (str,),
+    # robustness curves during training (lrpg.experiments.curves); absent: the defaults
+    "curve_fraction": (int, float),
+    "curve_episodes": (int,),
+    "curve_conditions": (list,),
 }
 
 ATTACK_PREFIX = "T_adv_"

@@ -546,9 +546,12 @@ def learning_curves(runs: Sequence[RunDir]) -> pd.DataFrame:
 
 
 def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> list[Path]:
-    """One PNG per environment: per method, the mean over seeds of ``rollout/ep_rew_mean`` on a
-    common grid, shaded with the 95% normal interval of the mean (mean ± 1.96 s / sqrt(n))."""
+    """One PNG per environment: per method (the paper's name), the median over seeds of
+    ``rollout/ep_rew_mean`` on a common grid, shaded with the agents' range (min to max). With
+    two agents a normal interval of the mean ran outside the returns' own range."""
     import matplotlib
+
+    from lrpg.experiments.curves import agents_band, method_label
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -563,15 +566,10 @@ def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> 
             stop = min(g["timesteps"].max() for g in per_seed)
             grid = np.linspace(start, stop, points) if stop > start else np.array([start])
             values = np.stack([np.interp(grid, g["timesteps"], g["return"]) for g in per_seed])
-            mean = values.mean(axis=0)
-            half = (
-                1.96 * values.std(axis=0, ddof=1) / np.sqrt(len(values))
-                if len(values) > 1
-                else 0 * mean
-            )
+            median, low, high = agents_band(values)
             color = colors[method]
-            ax.plot(grid, mean, color=color, label=f"{method} (n={len(values)})")
-            ax.fill_between(grid, mean - half, mean + half, color=color, alpha=0.2)
+            ax.plot(grid, median, color=color, label=f"{method_label(method)} (n={len(values)})")
+            ax.fill_between(grid, low, high, color=color, alpha=0.2)
         ax.set_xlabel("timesteps")
         ax.set_ylabel("episode return (training)")
         ax.set_title(ENV_SHORT.get(env_id, env_id))
@@ -704,7 +702,8 @@ def build_report(
 
     Files: ``summary.csv`` (every statistic of every method), ``entries.csv`` (one row per table
     entry), ``<table>.md/.tex/.csv`` per layout with data, ``report.md`` (all tables and the
-    details), ``learning_<env>.png``, ``utility_robustness_<env>.png`` and, for a tolerance
+    details), ``learning_<env>.png``, ``curves_<env>.png`` (evaluation during training,
+    :mod:`~lrpg.experiments.curves`), ``utility_robustness_<env>.png`` and, for a tolerance
     sweep, ``tradeoff.md/.csv`` and ``tradeoff_<env>.png`` (:func:`tradeoff_table`).
 
     :returns: ``{"markdown": report text, "files": [paths], "n_runs": int}``.
@@ -752,6 +751,9 @@ def build_report(
     write("report.md", markdown)
     if plots:
         files += plot_learning_curves(learning_curves(runs), out_dir)
+        from lrpg.experiments.curves import plot_robustness_curves, robustness_curves
+
+        files += plot_robustness_curves(robustness_curves(runs), out_dir)
         files += plot_utility_robustness(entries, out_dir)
         if not tradeoff.empty:
             files += plot_tradeoff(tradeoff, out_dir)

@@ -9,6 +9,8 @@ Layout of a run directory::
     monitor/            SB3 Monitor CSV files, one per training environment
     progress.csv        SB3 logger CSV (learning curves)
     tb/                 TensorBoard event files
+    curves.csv          evaluation returns during training (clean, T1, T2)
+    steps.json          the step count while training (the sweep's progress bar)
     checkpoint/         the latest checkpoint while training (removed once TRAINED is written)
     TRAINED             marker: training finished and model files are in place (their SHA-256)
     evaluation.json     the protocol's per-episode returns and lengths

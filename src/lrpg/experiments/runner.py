@@ -266,8 +266,27 @@ def run_sweep(
         if str(path) in intact
     ]
     runner = _run_ray if backend == "ray" else _run_local
-    results += runner(pending, workers, address, progress, len(planned), len(results), on_result)
+    training = [
+        (path, config["hyperparams"]["n_timesteps"])
+        for path, config in pending
+        if RunDir(path).state in ("new", "partial")
+    ]
+    with _steps_monitor(training, progress):
+        results += runner(
+            pending, workers, address, progress, len(planned), len(results), on_result
+        )
     return results
+
+
+def _steps_monitor(training: Sequence[tuple[str, int]], progress: bool) -> Any:
+    """The steps bar over the runs that train (a no-op context without ``progress``)."""
+    import contextlib
+
+    if not progress or not training:
+        return contextlib.nullcontext()
+    from lrpg.experiments.progress import StepsMonitor
+
+    return StepsMonitor(training, progress)
 
 
 def _is_intact(run: RunDir) -> bool:

@@ -215,6 +215,8 @@ def train(
         load_checkpoint,
         restore_logs,
     )
+    from lrpg.experiments.curves import CurveEvaluator
+    from lrpg.experiments.progress import STEPS_FILE, StepsReporter
 
     torch.set_num_threads(1)
     hyperparams = config["hyperparams"]
@@ -249,6 +251,10 @@ def train(
         start, cpu_start = time.perf_counter(), time.process_time()
         model.learn(
             total_timesteps=total - resumed_at,
+            callback=[
+                StepsReporter(run.path / STEPS_FILE, total),  # the sweep's progress bar
+                CurveEvaluator(config, run.path, total),  # curves.csv: robustness as it develops
+            ],
             reset_num_timesteps=not resume,
             progress_bar=progress,
         )
