@@ -96,11 +96,30 @@ def _add_device_arg(parser: argparse.ArgumentParser) -> None:
 
 
 def _with_device(args: argparse.Namespace) -> list[str]:
-    """The overrides with ``--device`` as ``device=<value>`` (validated like any override)."""
+    """The overrides with ``--device`` as ``device=<value>`` and ``--trainer jax`` as
+    ``trainer=jax`` (validated like any override; ``sb3``, the default, is not recorded, so
+    that the configs of earlier runs stay as they were)."""
     overrides = list(args.overrides)
     if args.device is not None:
         overrides.append(f"device={args.device}")
+    if getattr(args, "trainer", "sb3") != "sb3":
+        overrides.append(f"trainer={args.trainer}")
     return overrides
+
+
+#: ``--trainer``: SB3 (the reference) or the JAX loop (lrpg.experiments.jax_trainer)
+TRAINER_CHOICES: tuple[str, ...] = ("sb3", "jax")
+
+
+def _add_trainer_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--trainer",
+        choices=TRAINER_CHOICES,
+        default="sb3",
+        help="sb3 (default) or jax: PPO/A2C/LRPG on the MiniGrid environments trained in JAX "
+        "(pip install 'lrpg[jax]'; a sweep trains each cell's seeds in one program), exported "
+        "to the same model.zip and evaluated alike; recorded as hyperparams.trainer",
+    )
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -186,6 +205,7 @@ def register(subparsers: Any) -> None:
     train.add_argument("--no-progress", action="store_true")
     _add_config_args(train)
     _add_device_arg(train)
+    _add_trainer_arg(train)
     train.set_defaults(func=_guard(_train))
 
     sweep = subparsers.add_parser("sweep", help="methods x environments x seeds, resumable")
@@ -213,6 +233,7 @@ def register(subparsers: Any) -> None:
     sweep.add_argument("--no-progress", action="store_true")
     _add_config_args(sweep)
     _add_device_arg(sweep)
+    _add_trainer_arg(sweep)
     sweep.set_defaults(func=_guard(_sweep))
 
     evaluate = subparsers.add_parser(

@@ -52,6 +52,7 @@ _COMMON_TYPES: dict[str, tuple[type, ...]] = {
     "stats_window_size": (int,),
     "device": (str,),
     "checkpoint_fraction": _NUMBER,
+    "trainer": (str,),  # sb3 (absent) or jax: lrpg.experiments.jax_trainer
 }
 
 #: per-family hyperparameters (SB3 constructor arguments): name -> accepted types
@@ -334,6 +335,10 @@ def validate_ranges(config: Mapping[str, Any]) -> None:
     device = hyperparams.get("device", "cpu")
     if not re.fullmatch(DEVICE_PATTERN, device):
         raise ValueError(f"{where}: 'device' must match {DEVICE_PATTERN!r}, got {device!r}")
+    if hyperparams.get("trainer", "sb3") not in ("sb3", "jax"):
+        raise ValueError(
+            f"{where}: 'trainer' must be 'sb3' or 'jax', got {hyperparams['trainer']!r}"
+        )
     for key in ("ent_coef", "target_entropy"):
         value = hyperparams.get(key)
         if isinstance(value, str) and not re.fullmatch(r"auto(_\d+(\.\d*)?(e-?\d+)?)?", value):

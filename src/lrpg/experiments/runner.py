@@ -257,6 +257,16 @@ def run_sweep(
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
     planned = prepare_sweep_dir(out, spec, allow_changes=allow_changes)
+    failed_cells: dict[str, dict[str, Any]] = {}
+    if any(config["hyperparams"].get("trainer") == "jax" for _, config in planned):
+        from lrpg.experiments.jax_trainer import train_sweep_cells
+
+        # --trainer jax: each cell's seeds train together here; the backend only evaluates them
+        failed_cells = train_sweep_cells(planned, progress=progress)
+        for result in failed_cells.values():
+            if on_result is not None:
+                on_result(result)
+        planned = [(path, config) for path, config in planned if str(path) not in failed_cells]
     # a DONE run whose evaluation.json is damaged is evaluated again (claim() repairs it)
     intact = {str(path) for path, _ in planned if _is_intact(RunDir(path))}
     pending = [(str(path), config) for path, config in planned if str(path) not in intact]
@@ -275,7 +285,7 @@ def run_sweep(
         results += runner(
             pending, workers, address, progress, len(planned), len(results), on_result
         )
-    return results
+    return results + list(failed_cells.values())
 
 
 def _steps_monitor(training: Sequence[tuple[str, int]], progress: bool) -> Any:

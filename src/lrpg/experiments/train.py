@@ -41,6 +41,7 @@ RUN_KEYS: tuple[str, ...] = (
     "normalize",
     "device",
     "checkpoint_fraction",
+    "trainer",
 )
 
 
@@ -172,7 +173,7 @@ def check_buildable(config: Mapping[str, Any]) -> None:
             raise ValueError(f"{where}: protocol.conditions: {name!r}: {error}") from None
     env = make_train_env(config, None)
     try:
-        build_model(config, env, device="cpu")
+        model = build_model(config, env, device="cpu")
     except Exception as error:
         raise ValueError(
             f"{where}: the config does not build ({type(error).__name__}: {error}); nothing "
@@ -180,6 +181,10 @@ def check_buildable(config: Mapping[str, Any]) -> None:
         ) from None
     finally:
         env.close()
+    if config["hyperparams"].get("trainer") == "jax":
+        from lrpg.experiments.jax_trainer import check_jax_config
+
+        check_jax_config(config, model)
 
 
 def trained_files(config: Mapping[str, Any]) -> tuple[str, ...]:
@@ -205,6 +210,10 @@ def train(
         "checkpoints": the steps checkpointed}`` (times of this process only; with one torch
         thread the CPU time is what the run takes on an idle core).
     """
+    if config["hyperparams"].get("trainer") == "jax":  # same files, written by the JAX loop
+        from lrpg.experiments.jax_trainer import train_jax
+
+        return train_jax(config, run, progress=progress)
     import torch
     from stable_baselines3.common.logger import Logger, make_output_format
 

@@ -1,0 +1,323 @@
+"""``--trainer jax``: the runs of the experiments layer trained by :mod:`lrpg.jax.onpolicy`.
+
+A run config with ``hyperparams.trainer: jax`` (``lrpg train/sweep --trainer jax``; absent means
+``sb3``) is trained in JAX and written into the same run directory the SB3 path writes:
+``config.yaml``, ``model.zip`` (the JAX agent exported into the SB3 model the config builds, by
+:func:`lrpg.jax.export.to_sb3`, so that :func:`lrpg.experiments.train.load_model` reads it back
+without unpickling and the evaluation protocol runs unchanged on the real ``minigrid``
+environments), ``training_state.json``, ``progress.csv`` (SB3's logger columns, one row per
+rollout: ``time/total_timesteps``, ``rollout/ep_rew_mean``, ``train/*``: what
+:func:`lrpg.experiments.report.learning_curves` reads) and the ``TRAINED`` marker; evaluation
+then writes ``evaluation.json`` and ``DONE`` as for any run.
+
+The seeds of one table cell (a method variant on an environment) train in one compiled program
+(``vmap`` over the seeds, :func:`train_cell`); a sweep trains each cell that has an untrained
+run (:func:`train_sweep_cells`), all of its untrained runs at once, and then evaluates every
+run as usual. A cell whose runs are all ``TRAINED`` is skipped; runs of a cell interrupted
+before their ``TRAINED`` marker are archived (as any interrupted run) and trained again
+together. The JAX trainer writes no checkpoints.
+
+Supported: PPO, A2C and their LRPG variants (``lr_*``, K_T and K_D) on the JAX MiniGrid
+environments (:data:`lrpg.jax.minigrid.ENV_IDS`) without VecNormalize. SA-PPO (its KL term and
+attack exist in :mod:`lrpg.jax.losses` and :mod:`lrpg.jax.attacks` but the training loop does
+not use them yet), SAC and every other environment are refused by :func:`check_jax_config`
+before anything is written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import math
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from lrpg.experiments.methods import get_method
+from lrpg.experiments.rundir import (
+    PROGRESS_FILE,
+    TRAINED_MARKER,
+    RunDir,
+    atomic_save,
+    atomic_write_text,
+)
+
+#: the trainers a run config may name (``hyperparams.trainer``; absent: ``sb3``)
+TRAINERS: tuple[str, ...] = ("sb3", "jax")
+
+#: rollouts per compiled call (a ``lax.scan`` over updates); progress is reported between calls
+CHUNK_UPDATES = 10
+
+
+def trainer_of(config: Mapping[str, Any]) -> str:
+    """The trainer a run config asks for (``sb3`` unless ``hyperparams.trainer`` says ``jax``)."""
+    return str(config["hyperparams"].get("trainer", "sb3"))
+
+
+def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
+    """Refuse a run the JAX trainer cannot train, with a message naming the reason; writes
+    nothing. Returns its :class:`lrpg.jax.onpolicy.TrainConfig`.
+
+    :param model: the SB3 model the config builds (built here on the training environment when
+        omitted).
+    :raises ValueError: the method, the environment or a hyperparameter is not supported, or
+        JAX is not installed.
+    """
+    where = f"--trainer jax: {config['method']} on {config['env_id']}"
+    spec = get_method(config["method"])
+    if spec.kappa is not None:
+        raise ValueError(
+            f"{where}: SA-PPO ({config['method']!r}) is not supported by the JAX trainer yet "
+            "(its KL term and attack exist in lrpg.jax.losses/attacks but the training loop "
+            "does not use them); train it with --trainer sb3"
+        )
+    if spec.algo not in ("ppo", "a2c"):
+        raise ValueError(
+            f"{where}: the JAX trainer trains PPO, A2C and their LRPG variants, not "
+            f"{spec.algo.upper()} ({config['method']!r}); use --trainer sb3"
+        )
+    try:
+        import jax  # noqa: F401
+
+        from lrpg.jax.minigrid import ENV_IDS
+    except ImportError:
+        raise ValueError(
+            f"{where}: JAX is not installed; install the extra (pip install 'lrpg[jax]')"
+        ) from None
+    if config["env_id"] not in ENV_IDS:
+        raise ValueError(
+            f"{where}: the JAX trainer has only the MiniGrid environments {list(ENV_IDS)}, "
+            f"not {config['env_id']!r}; use --trainer sb3"
+        )
+    if config["hyperparams"].get("normalize"):
+        raise ValueError(f"{where}: 'normalize' (VecNormalize) is not supported by the JAX trainer")
+    from lrpg.experiments.train import build_model, make_train_env
+    from lrpg.jax.export import network_of
+    from lrpg.jax.onpolicy import TrainConfig
+
+    env = None
+    try:
+        if model is None:
+            env = make_train_env(config, None)
+            model = build_model(config, env, device="cpu")
+        network_of(model)
+        return TrainConfig.from_sb3(model, config["env_id"], config["hyperparams"]["n_timesteps"])
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
+    finally:
+        if env is not None:
+            env.close()
+
+
+def _cell_key(config: Mapping[str, Any]) -> str:
+    """Runs that differ only in their seed form one cell."""
+    import json
+
+    return json.dumps({k: v for k, v in config.items() if k != "seed"}, sort_keys=True)
+
+
+def _progress_csv(metrics: Any, index: int, robust: bool) -> str:
+    """SB3's ``progress.csv`` of seed ``index``: one row per rollout (empty ``ep_rew_mean``
+    before an episode ended, as SB3's logger leaves it)."""
+    import numpy as np
+
+    loss = metrics.loss
+    columns: dict[str, Any] = {
+        "time/iterations": np.arange(1, metrics.num_timesteps.shape[0] + 1),
+        "time/total_timesteps": metrics.num_timesteps[:, index],
+        "rollout/ep_rew_mean": metrics.ep_rew_mean[:, index],
+        "train/policy_gradient_loss": loss.policy_loss[:, index],
+        "train/value_loss": loss.value_loss[:, index],
+        "train/entropy_loss": loss.entropy_loss[:, index],
+        "train/approx_kl": loss.approx_kl[:, index],
+        "train/clip_fraction": loss.clip_fraction[:, index],
+        "train/grad_norm": metrics.grad_norm[:, index],
+    }
+    if robust:
+        columns["train/robust_loss"] = loss.robust_loss[:, index]
+        columns["train/lambda"] = metrics.lam[:, index]
+        columns["train/k1_hat"] = metrics.k1_hat[:, index]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in zip(*(np.asarray(v).tolist() for v in columns.values()), strict=True):
+        writer.writerow(_cell_text(v) for v in row)
+    return buffer.getvalue()
+
+
+def _cell_text(value: Any) -> str:
+    """A CSV cell: floats exactly (``repr``), NaN as an empty cell (SB3's missing value)."""
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    return str(value)
+
+
+def train_cell(
+    configs: Sequence[Mapping[str, Any]], runs: Sequence[RunDir], progress: bool = False
+) -> list[dict[str, Any]]:
+    """Train the runs of one cell (configs equal but for the seed) in one compiled program and
+    write each run's ``model.zip``, ``training_state.json`` and ``progress.csv`` (atomically).
+    The caller holds the runs' locks, has claimed them and writes ``TRAINED``.
+
+    :returns: per run, the timing the ``TRAINED`` marker records: ``train_seconds`` (the
+        cell's wall time, compilation included), ``compile_seconds``, ``train_cpu_seconds``
+        (this process, the whole cell), ``device`` (JAX's), ``trainer``, ``cell_seeds``.
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from lrpg.experiments.artifacts import write_training_state
+    from lrpg.experiments.train import build_model, make_train_env
+    from lrpg.jax.export import to_sb3
+    from lrpg.jax.onpolicy import OnPolicy
+
+    if not configs or len(configs) != len(runs):
+        raise ValueError("train_cell needs one run directory per config, at least one")
+    if len({_cell_key(c) for c in configs}) != 1:
+        raise ValueError("train_cell: the configs of a cell may differ only in their seed")
+    seeds = [int(c["seed"]) for c in configs]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"train_cell: repeated seeds {seeds}")
+    start, cpu_start = time.perf_counter(), time.process_time()
+    env = make_train_env(configs[0], None)
+    try:
+        model = build_model(configs[0], env, device="cpu")
+        train_config = check_jax_config(configs[0], model)
+        trainer = OnPolicy(train_config)
+        per_update = train_config.n_steps * train_config.n_envs
+        n_updates = -(-train_config.total_timesteps // per_update)
+        keys = jax.vmap(jax.random.key)(jnp.asarray(seeds, jnp.uint32))
+
+        def run(state: Any, length: int) -> Any:
+            return jax.lax.scan(
+                lambda s, _: jax.vmap(trainer.update)(s), state, None, length=length
+            )
+
+        compile_start = time.perf_counter()
+        state = jax.jit(jax.vmap(trainer.init))(keys)
+        compiled: dict[int, Any] = {}
+        lengths = [CHUNK_UPDATES] * (n_updates // CHUNK_UPDATES)
+        lengths += [n_updates % CHUNK_UPDATES] if n_updates % CHUNK_UPDATES else []
+        for length in sorted(set(lengths)):
+            compiled[length] = jax.jit(run, static_argnums=1).lower(state, length).compile()
+        compile_seconds = time.perf_counter() - compile_start
+        history = []
+        bar = _bar(n_updates * per_update, progress, f"jax x{len(seeds)}")
+        for length in lengths:
+            state, metrics = compiled[length](state)
+            history.append(jax.device_get(metrics))
+            bar.update(length * per_update)
+        bar.close()
+        metrics = jax.tree.map(lambda *m: np.concatenate(m), *history)
+        train_seconds = time.perf_counter() - start
+        cpu_seconds = time.process_time() - cpu_start
+        device = str(jax.devices()[0])
+        state = jax.device_get(state)
+        timings = []
+        for index, (config, run_dir) in enumerate(zip(configs, runs, strict=True)):
+            agent = jax.tree.map(lambda x, i=index: x[i], state)
+            model = build_model(config, env, device="cpu")
+            lex = agent.lex if hasattr(model, "lexicographic_state") else None
+            to_sb3(trainer.net, agent.params, model, lexicographic=lex)
+            model.num_timesteps = int(agent.num_timesteps)
+            model._n_updates = n_updates * train_config.epochs
+            run_dir.check_lock()
+            atomic_save(run_dir.model_path, lambda path, m=model: m.save(path))
+            write_training_state(model, run_dir.training_state_path)
+            atomic_write_text(
+                run_dir.file(PROGRESS_FILE),
+                _progress_csv(metrics, index, train_config.robust is not None),
+            )
+            timings.append(
+                {
+                    "trainer": "jax",
+                    "train_seconds": train_seconds,
+                    "compile_seconds": compile_seconds,
+                    "train_cpu_seconds": cpu_seconds,
+                    "device": device,
+                    "resumed_at": 0,
+                    "checkpoints": [],
+                    "cell_seeds": seeds,
+                }
+            )
+    finally:
+        env.close()
+    return timings
+
+
+def _bar(total: int, progress: bool, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", disable=not progress)
+
+
+def train_jax(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dict[str, Any]:
+    """One run trained by the JAX trainer (a cell of one seed); what ``train`` returns."""
+    return train_cell([config], [run], progress=progress)[0]
+
+
+def train_sweep_cells(
+    planned: Sequence[tuple[Path, Mapping[str, Any]]], progress: bool = False
+) -> dict[str, dict[str, Any]]:
+    """Train every cell of a sweep's ``--trainer jax`` runs that has an untrained run.
+
+    A run needs training when it is ``new`` or ``partial`` (interrupted: archived by
+    :meth:`RunDir.claim`), or its model files no longer match ``TRAINED``. The cell's runs that
+    need training are locked, claimed and trained together; each gets ``TRAINED``. Evaluation is
+    left to the sweep's backend.
+
+    :returns: run path -> a ``failed`` result, for the runs of cells that failed (the others
+        are ready to be evaluated).
+    """
+    from lrpg.experiments.train import trained_files
+
+    cells: dict[str, list[tuple[RunDir, Mapping[str, Any]]]] = {}
+    for path, config in planned:
+        if trainer_of(config) != "jax":
+            continue
+        run = RunDir(path)
+        state = run.state
+        if state in ("new", "partial") or (
+            state in ("trained", "done") and run.damaged(TRAINED_MARKER)
+        ):
+            cells.setdefault(_cell_key(config), []).append((run, config))
+    failures: dict[str, dict[str, Any]] = {}
+    for members in cells.values():
+        try:
+            with contextlib.ExitStack() as stack:
+                todo = []
+                for run, config in members:
+                    stack.enter_context(run.locked())
+                    if run.claim(config) in ("new", "partial", "checkpoint"):
+                        todo.append((run, config))
+                if not todo:
+                    continue
+                timings = train_cell(
+                    [config for _, config in todo], [run for run, _ in todo], progress
+                )
+                for (run, config), timing in zip(todo, timings, strict=True):
+                    run.mark(TRAINED_MARKER, timing, files=trained_files(config))
+        except Exception as error:  # report and carry on with the other cells
+            import traceback
+
+            for run, _ in members:
+                failures[str(run.path)] = {
+                    "run": str(run.path),
+                    "status": "failed",
+                    "error": f"{type(error).__name__}: {error}",
+                    "traceback": traceback.format_exc(),
+                }
+    return failures
+
+
+__all__ = [
+    "TRAINERS",
+    "check_jax_config",
+    "train_cell",
+    "train_jax",
+    "train_sweep_cells",
+    "trainer_of",
+]

@@ -1,0 +1,149 @@
+"""``--trainer jax``: refusals before anything is written, a 2-seed cell trained in one program
+into two run directories that ``lrpg evaluate`` and ``lrpg report`` read, resumption per cell,
+and (slow) ``lrpg train --trainer jax`` end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("jax.numpy")
+
+from lrpg.cli import main  # noqa: E402
+from lrpg.experiments import jax_trainer  # noqa: E402
+from lrpg.experiments.config import resolve_run_config  # noqa: E402
+from lrpg.experiments.report import learning_curves  # noqa: E402
+from lrpg.experiments.rundir import DONE_MARKER, TRAINED_MARKER, RunDir  # noqa: E402
+
+ENV = "MiniGrid-LavaGapS6-v0"
+TINY = [
+    "n_timesteps=512",
+    "n_envs=2",
+    "ppo:n_steps=128",
+    "ppo:n_epochs=2",
+    "protocol.n_episodes=2",
+    "protocol.n_envs=2",
+    "protocol.conditions=[clean,T1]",
+]
+
+
+def _sets(overrides: list[str]) -> list[str]:
+    return [arg for text in overrides for arg in ("--set", text)]
+
+
+def test_trainer_is_recorded_only_when_jax_and_is_validated():
+    assert "trainer" not in resolve_run_config("ppo", ENV, 0, "quick")["hyperparams"]
+    config = resolve_run_config("ppo", ENV, 0, "quick", ["trainer=jax"])
+    assert config["hyperparams"]["trainer"] == "jax"
+    with pytest.raises(ValueError, match="'trainer' must be 'sb3' or 'jax', got 'tf'"):
+        resolve_run_config("ppo", ENV, 0, "quick", ["trainer=tf"])
+
+
+@pytest.mark.parametrize(
+    ("method", "env", "message"),
+    [
+        ("sa_ppo_k1", ENV, "SA-PPO ('sa_ppo_k1') is not supported by the JAX trainer yet"),
+        ("ppo", "MountainCarContinuous-v0", "has only the MiniGrid environments"),
+    ],
+)
+def test_unsupported_runs_are_refused_before_anything_is_written(
+    tmp_path, capsys, method, env, message
+):
+    out = tmp_path / "sweep"
+    args = ["sweep", "--out", str(out), "--methods", method, "--envs", env, "--seeds", "0"]
+    assert main([*args, "--trainer", "jax", "--no-progress", *_sets(TINY)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+    run_dir = tmp_path / "run"
+    args = ["train", "--method", method, "--env", env, "--run-dir", str(run_dir)]
+    assert main([*args, "--trainer", "jax", "--no-progress", *_sets(TINY)]) == 2
+    assert message in capsys.readouterr().err
+    assert not run_dir.exists()
+
+
+def _sweep_args(out: Path) -> list[str]:
+    args = ["sweep", "--out", str(out), "--methods", "ppo", "--envs", ENV, "--seeds", "0,1"]
+    return [*args, "--trainer", "jax", "--workers", "1", "--no-progress", *_sets(TINY)]
+
+
+def test_sweep_trains_each_cell_once_and_resumes_per_cell(tmp_path, monkeypatch, capsys):
+    """The sweep's wiring, with the JAX program replaced by an untrained SB3 model's files."""
+    from lrpg.experiments.artifacts import write_training_state
+    from lrpg.experiments.rundir import atomic_save
+    from lrpg.experiments.train import build_model, make_train_env
+
+    calls: list[list[int]] = []
+
+    def fake_train_cell(configs, runs, progress=False):  # noqa: ANN001, ANN202
+        calls.append([config["seed"] for config in configs])
+        for config, run in zip(configs, runs, strict=True):
+            env = make_train_env(config, None)
+            model = build_model(config, env)
+            env.close()
+            atomic_save(run.model_path, model.save)
+            write_training_state(model, run.training_state_path)
+            run.file("progress.csv").write_text(
+                "time/total_timesteps,rollout/ep_rew_mean\n256,0.5\n512,0.75\n"
+            )
+        return [{"trainer": "jax", "cell_seeds": calls[-1]} for _ in runs]
+
+    monkeypatch.setattr(jax_trainer, "train_cell", fake_train_cell)
+    sweep = tmp_path / "sweep"
+    assert main(_sweep_args(sweep)) == 0
+    assert calls == [[0, 1]]  # one program for the cell's two seeds
+    runs = [RunDir(sweep / f"{ENV}__ppo__s{seed}") for seed in (0, 1)]
+    assert [run.state for run in runs] == ["done", "done"]
+    assert [run.read_config()["hyperparams"]["trainer"] for run in runs] == ["jax", "jax"]
+    assert sorted(learning_curves(runs)["seed"].unique()) == [0, 1]
+    capsys.readouterr()
+    assert main(["evaluate", str(runs[0].path), "--no-progress"]) == 0
+    assert capsys.readouterr().out.startswith("skipped:")
+    assert main(["report", str(sweep), "--reps", "50", "--no-plots"]) == 0
+    assert "2 complete runs" in capsys.readouterr().out
+    # every run of the cell TRAINED: nothing trains
+    before = runs[0].file(TRAINED_MARKER).read_text()
+    assert main(_sweep_args(sweep)) == 0
+    assert calls == [[0, 1]]
+    # s1 interrupted before its TRAINED marker: archived and trained again, s0 kept
+    for name in (DONE_MARKER, TRAINED_MARKER, "evaluation.json"):
+        runs[1].file(name).unlink()
+    assert main(_sweep_args(sweep)) == 0
+    assert calls == [[0, 1], [1]]
+    assert runs[1].state == "done"
+    assert runs[0].file(TRAINED_MARKER).read_text() == before
+    assert any(p.name.startswith(f"{ENV}__ppo__s1") for p in (sweep / "_aborted").iterdir())
+
+
+@pytest.mark.slow
+def test_a_two_seed_cell_trains_in_one_program_into_two_run_dirs(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    assert main(_sweep_args(sweep)) == 0
+    runs = [RunDir(sweep / f"{ENV}__ppo__s{seed}") for seed in (0, 1)]
+    for seed, run in enumerate(runs):
+        assert run.state == "done" and not run.damaged(TRAINED_MARKER)
+        assert run.read_config()["seed"] == seed
+        trained = json.loads(run.file(TRAINED_MARKER).read_text())
+        assert trained["trainer"] == "jax" and trained["cell_seeds"] == [0, 1]
+        assert json.loads(run.training_state_path.read_text())["num_timesteps"] == 512
+    assert runs[0].model_path.read_bytes() != runs[1].model_path.read_bytes()
+    curves = learning_curves(runs)
+    assert sorted(curves["seed"].unique()) == [0, 1]
+    assert sorted(curves["timesteps"].unique()) == [256, 512]
+    assert main(["report", str(sweep), "--reps", "50", "--no-plots"]) == 0
+    assert "2 complete runs" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_lrpg_train_jax_end_to_end(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = ["train", "--method", "lr_ppo_ku", "--env", ENV, "--run-dir", str(run_dir)]
+    assert main([*args, "--trainer", "jax", "--no-progress", *_sets(TINY)]) == 0
+    run = RunDir(run_dir)
+    assert run.state == "done" and not run.damaged(TRAINED_MARKER)
+    state = json.loads(run.training_state_path.read_text())
+    assert "lexicographic_state" in state
+    assert main(["evaluate", str(run_dir), "--no-progress"]) == 0
+    assert main(["report", str(tmp_path), "--reps", "50", "--no-plots"]) == 0
+    assert "1 complete runs" in capsys.readouterr().out
