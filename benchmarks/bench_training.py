@@ -82,7 +82,7 @@ def ppo_group(seed: int) -> list[Entry]:
     from lrpg.algorithms.ppo import LRPPO
     from lrpg.algorithms.sappo import SAPPO
     from lrpg.disturbances import design_kernel
-    from lrpg.disturbances.presets import PAPER_UNIFORM_BOUNDS
+    from lrpg.experiments.paper import PAPER_UNIFORM_BOUNDS
     from lrpg.objectives import KT
 
     hp, kwargs = _hyperparams("ppo", LAVAGAP)

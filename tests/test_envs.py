@@ -5,7 +5,8 @@ import pytest
 from stable_baselines3.common.vec_env import VecNormalize
 
 from lrpg import envs
-from lrpg.envs import MINIGRID_ENV_IDS, make_env, make_vec_env
+from lrpg.envs import make_env, make_vec_env
+from lrpg.experiments.paper import MINIGRID_ENV_IDS
 
 
 def test_doctests() -> None:

@@ -1,4 +1,5 @@
-"""Environment factories for the paper's experiments (Section 6 and Appendix C).
+"""Environment factories for the paper's experiments (Section 6 and Appendix C; the ids are
+listed in :mod:`lrpg.experiments.paper`).
 
 MiniGrid environments return their 7x7x3 *symbolic* image (object, colour and state indices as
 small integers). The paper adds noise directly to these integers, which is why its bounds are
@@ -20,18 +21,6 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
-
-MINIGRID_ENV_IDS: tuple[str, ...] = (
-    "MiniGrid-LavaGapS6-v0",
-    "MiniGrid-LavaCrossingS9N1-v0",
-    "MiniGrid-Dynamic-Obstacles-6x6-v0",
-)
-CONTINUOUS_ENV_IDS: tuple[str, ...] = (
-    "MountainCarContinuous-v0",
-    "LunarLanderContinuous",
-    "BipedalWalker-v3",
-)
-PAPER_ENV_IDS: tuple[str, ...] = MINIGRID_ENV_IDS + CONTINUOUS_ENV_IDS
 
 #: names that are not gymnasium ids: name -> (gymnasium id, keyword arguments)
 ENV_ALIASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -82,10 +71,10 @@ def resolve_env_id(env_id: str) -> tuple[str, dict[str, Any]]:
     if env_id.startswith("lrpg/"):
         import lrpg.toy_envs  # noqa: F401  (registers lrpg/LavaCorridor-v0, lrpg/SignMatch-v0)
     if env_id not in gym.registry:
-        known = ", ".join(PAPER_ENV_IDS)
         raise ValueError(
-            f"env_id={env_id!r} is not a registered gymnasium environment nor an lrpg alias; "
-            f"the paper's environments are: {known}"
+            f"env_id={env_id!r} is not a registered gymnasium environment nor an lrpg alias "
+            f"({', '.join(ENV_ALIASES)}); the paper's environments are listed in "
+            "lrpg.experiments.paper.PAPER_ENV_IDS"
         )
     return env_id, {}
 

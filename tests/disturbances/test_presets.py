@@ -54,3 +54,20 @@ def test_unknown_environment_or_kind_raises() -> None:
         evaluation_protocol("CartPole-v1")
     with pytest.raises(ValueError, match="kind"):
         design_kernel("MiniGrid-LavaGapS6-v0", "laplace")
+
+
+def test_the_facts_live_in_experiments_paper() -> None:
+    import lrpg.disturbances as disturbances
+    from lrpg.experiments import paper
+
+    assert disturbances.evaluation_protocol is paper.evaluation_protocol
+    assert disturbances.design_kernel is paper.design_kernel
+    assert disturbances.PAPER_UNIFORM_BOUNDS is paper.PAPER_UNIFORM_BOUNDS
+    # one function turns a condition name into a disturbance
+    noise = paper.paper_noise("MiniGrid-LavaCrossingS9N1-v0")
+    assert paper.perturbation("clean", noise) is None
+    assert paper.perturbation("T1", noise).bound == 1.5
+    assert paper.perturbation("T2", noise).std == 0.5
+    attack = paper.perturbation("T_adv_1", noise, {"norm": "linf", "steps": 3})
+    assert attack.eps == 1.0 and attack.norm == "linf"
+    assert paper.paper_conditions("BipedalWalker-v3") == ["clean", "T1", "T2"]

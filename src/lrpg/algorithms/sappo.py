@@ -40,7 +40,6 @@ from stable_baselines3.common.type_aliases import (
 from lrpg.algorithms._lrpg import ExtraLoss, PolicyEvaluation
 from lrpg.algorithms.ppo import LRPPO
 from lrpg.disturbances import KLAttack, policy_kl
-from lrpg.disturbances.presets import PAPER_UNIFORM_BOUNDS, env_family
 
 SelfSAPPO = TypeVar("SelfSAPPO", bound="SAPPO")
 
@@ -62,16 +61,23 @@ def _check_number(
 
 
 def default_attack_eps(env: Any) -> float:
-    """The paper's noise bound (``PAPER_UNIFORM_BOUNDS``) of the environment wrapped in ``env``.
+    """The paper's noise bound of the environment wrapped in ``env`` (what ``attack_eps=None``
+    means): :func:`lrpg.experiments.paper.sappo_attack_eps` of its id.
+
+    The bound is one of the paper's facts, kept with the others in :mod:`lrpg.experiments.paper`;
+    it is looked up there only for this user-facing default (the experiments pass ``attack_eps``
+    or rely on the same lookup, and any other caller can pass a number).
 
     :raises ValueError: when the environment is not one of the paper's; pass ``attack_eps``.
     """
+    from lrpg.experiments.paper import PAPER_UNIFORM_BOUNDS, sappo_attack_eps
+
     try:
         env_id = env.get_attr("spec")[0].id
     except (AttributeError, IndexError, TypeError):
         env_id = None
     try:
-        return PAPER_UNIFORM_BOUNDS[env_family(str(env_id))]
+        return sappo_attack_eps(str(env_id))
     except ValueError:
         raise ValueError(
             f"attack_eps=None needs one of the paper's environments (families {sorted(PAPER_UNIFORM_BOUNDS)}) "

@@ -78,7 +78,7 @@ class UniformNoise(_AdditiveNoise):
 
     :param bound: the half-width ``b`` of the noise, ``||xi||_inf <= b``. Appendix C uses 2
         (LavaGap, DynamicObstacles), 1.5 (LavaCrossing), 0.1 (MountainCar, LunarLander) and
-        0.05 (BipedalWalker); see :mod:`lrpg.disturbances.presets`.
+        0.05 (BipedalWalker); see :mod:`lrpg.experiments.paper`.
     :param clip: clip ``x~`` to a Box's bounds or a ``(low, high)`` pair. Off by default, as in
         the paper.
     """

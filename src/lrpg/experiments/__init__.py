@@ -1,5 +1,7 @@
 """The paper's experiments: configs, runs, sweeps, the evaluation protocol and the report.
 
+* :mod:`~lrpg.experiments.paper` -- the paper's facts: environments, kernel sizes, conditions,
+  methods, table columns and layouts (the one place they live).
 * :mod:`~lrpg.experiments.config` -- Tables 3 and 6 and the continuous-control tables
   (``configs/*.yaml``), presets ``paper``/``quick``, overrides, strict validation.
 * :mod:`~lrpg.experiments.methods` -- method names -> algorithm classes and robustness settings.

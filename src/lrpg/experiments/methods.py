@@ -1,5 +1,8 @@
 """The methods of the paper's tables: name -> algorithm class and robustness settings.
 
+The rows (names, families, labels, classes) and the table columns are the paper's facts, kept in
+:mod:`lrpg.experiments.paper`; this module turns them into :class:`MethodSpec` objects.
+
 =================  ======  =========================================================
 name               family  what it trains
 =================  ======  =========================================================
@@ -28,6 +31,15 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+
+from lrpg.experiments.paper import (  # noqa: F401  (TABLE_COLUMNS: re-exported)
+    DESIGN_KERNEL_CONDITIONS,
+    PAPER_METHODS,
+    SA_PPO_COLUMN,
+    SA_PPO_LABELS,
+    TABLE_COLUMNS,
+    perturbation,
+)
 
 ALGO_FAMILIES: tuple[str, ...] = ("a2c", "ppo", "sac")
 
@@ -163,21 +175,16 @@ class MethodSpec:
         kwargs: dict[str, Any] = {}
         if self.robustness is not None:
             from lrpg import objectives
-            from lrpg.disturbances import GaussianNoise, UniformNoise
 
             objective_name, kernel = ROBUSTNESS_KINDS[self.robustness]
-            perturbation = (
-                UniformNoise(noise["uniform_bound"])
-                if kernel == "uniform"
-                else GaussianNoise(noise["gaussian_std"])
-            )
+            design_kernel = perturbation(DESIGN_KERNEL_CONDITIONS[kernel], noise)
             objective_kwargs = {}
             if "kt_gradient" in options:
                 objective_kwargs["gradient"] = options["kt_gradient"]
             elif "kt_target" in options:
                 objective_kwargs["gradient"] = _KT_TARGET_TO_GRADIENT[options["kt_target"]]
             kwargs["robustness"] = getattr(objectives, objective_name)(
-                perturbation, **objective_kwargs
+                design_kernel, **objective_kwargs
             )
             kwargs["lexicographic"] = dict(options.get("lexicographic", {}))
         if self.kappa is not None:
@@ -190,90 +197,18 @@ _KT_TARGET_TO_GRADIENT = {"paper": "clean", "clean": "disturbed"}
 
 
 def _builtin_methods() -> dict[str, MethodSpec]:
-    sb3 = "stable_baselines3"
     specs = [
-        MethodSpec("ppo", "ppo", "ppo", "PPO", "PPO", f"{sb3}:PPO"),
-        MethodSpec(
-            "lr_ppo_ku",
-            "ppo",
-            "lr_ppo_ku",
-            "LR-PPO(K_T^u)",
-            r"LR$_{\text{PPO}}$$(K^u_{T})$",
-            "lrpg.algorithms.ppo:LRPPO",
-            "KT_uniform",
-        ),
-        MethodSpec(
-            "lr_ppo_kg",
-            "ppo",
-            "lr_ppo_kg",
-            "LR-PPO(K_T^g)",
-            r"LR$_{\text{PPO}}$$(K^g_{T})$",
-            "lrpg.algorithms.ppo:LRPPO",
-            "KT_gaussian",
-        ),
-        MethodSpec("a2c", "a2c", "a2c", "A2C", "A2C", f"{sb3}:A2C"),
-        MethodSpec(
-            "lr_a2c_ku",
-            "a2c",
-            "lr_a2c_ku",
-            "LR-A2C(K_T^u)",
-            r"LR$_{\text{A2C}}$$(K^u_{T})$",
-            "lrpg.algorithms.a2c:LRA2C",
-            "KT_uniform",
-        ),
-        MethodSpec(
-            "lr_a2c_kg",
-            "a2c",
-            "lr_a2c_kg",
-            "LR-A2C(K_T^g)",
-            r"LR$_{\text{A2C}}$$(K^g_{T})$",
-            "lrpg.algorithms.a2c:LRA2C",
-            "KT_gaussian",
-        ),
-        MethodSpec(
-            "lr_a2c_kd",
-            "a2c",
-            "lr_a2c_kd",
-            "LR-A2C(K_D)",
-            r"LR$_{\text{A2C}}$$(K_D)$",
-            "lrpg.algorithms.a2c:LRA2C",
-            "KD_uniform",
-        ),
-        MethodSpec("sac", "sac", "sac", "SAC", "SAC", f"{sb3}:SAC"),
-        MethodSpec(
-            "lr_sac_ku",
-            "sac",
-            "lr_sac_ku",
-            "LR-SAC(K_T^u)",
-            r"LR$_{\text{SAC}}$ $(K^u_{T})$",
-            "lrpg.algorithms.sac:LRSAC",
-            "KT_uniform",
-        ),
-        MethodSpec(
-            "lr_sac_kg",
-            "sac",
-            "lr_sac_kg",
-            "LR-SAC(K_T^g)",
-            r"LR$_{\text{SAC}}$ $(K^g_{T})$",
-            "lrpg.algorithms.sac:LRSAC",
-            "KT_gaussian",
-        ),
+        MethodSpec(name, algo, name, label, latex, algorithm, robustness)
+        for name, algo, label, latex, algorithm, robustness in PAPER_METHODS
     ]
     return {spec.name: spec for spec in specs}
 
 
 METHODS: dict[str, MethodSpec] = _builtin_methods()
 
-#: column order of the tables, per family (the paper's order)
-TABLE_COLUMNS: dict[str, tuple[str, ...]] = {
-    "ppo": ("ppo", "lr_ppo_ku", "lr_ppo_kg", "sa_ppo"),
-    "a2c": ("a2c", "lr_a2c_ku", "lr_a2c_kg", "lr_a2c_kd"),
-    "sac": ("sac", "lr_sac_ku", "lr_sac_kg"),
-}
-
 COLUMN_LABELS: dict[str, tuple[str, str]] = {
     **{name: (spec.label, spec.latex) for name, spec in METHODS.items()},
-    "sa_ppo": ("SA-PPO", "SA-PPO"),
+    SA_PPO_COLUMN: SA_PPO_LABELS,
 }
 
 

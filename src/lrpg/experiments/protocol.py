@@ -9,7 +9,8 @@ Every agent is scored under the same conditions, ``n_episodes`` episodes each:
   ``D_KL(pi(x), pi(x~))`` over the L2 ball ``||x - x~||_2 <= eps``, eps in {0.5, 1, 2}
   (MiniGrid only, as in the paper).
 
-Kernel sizes and the default list of conditions come from :mod:`lrpg.disturbances.presets`.
+Kernel sizes, the condition names and the default list of conditions come from
+:mod:`lrpg.experiments.paper`.
 
 Common random numbers: episode ``i`` of every agent and every condition starts from the same
 environment seed (``protocol.episode_seed + i``) and the noise draws come from a generator
@@ -28,6 +29,17 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+
+from lrpg.experiments.paper import (  # noqa: F401  (the conditions' names, re-exported)
+    ATTACK_PREFIX,
+    CONDITION_LABELS,
+    attack_eps,
+    condition_label,
+    paper_conditions,
+    paper_noise,
+    perturbation,
+    validate_conditions,
+)
 
 #: the default protocol (the ``paper`` preset); presets and ``--set protocol.KEY=V`` change it
 DEFAULT_PROTOCOL: dict[str, Any] = {
@@ -59,87 +71,16 @@ PROTOCOL_TYPES: dict[str, tuple[type, ...]] = {
     "curve_conditions": (list,),
 }
 
-ATTACK_PREFIX = "T_adv_"
-
-#: table row labels of the conditions (Markdown, LaTeX)
-CONDITION_LABELS: dict[str, tuple[str, str]] = {
-    "clean": ("∅", r"$\emptyset$"),
-    "T1": ("T1", r"$T_1$"),
-    "T2": ("T2", r"$T_2$"),
-}
-
-
-def condition_label(name: str, latex: bool = False) -> str:
-    """The row label of a condition (``T_adv_2`` -> ``T_adv^2``)."""
-    if name in CONDITION_LABELS:
-        return CONDITION_LABELS[name][int(latex)]
-    eps = attack_eps(name)
-    return f"$T_{{adv}}^{{{eps:g}}}$" if latex else f"T_adv^{eps:g}"
-
-
-def attack_eps(name: str) -> float:
-    """The radius of a ``T_adv_<eps>`` condition."""
-    if not name.startswith(ATTACK_PREFIX):
-        raise ValueError(f"condition {name!r} is not an attack (expected T_adv_<eps>)")
-    text = name[len(ATTACK_PREFIX) :]
-    try:
-        eps = float(text)
-    except ValueError:
-        raise ValueError(f"condition {name!r}: {text!r} is not a number") from None
-    if not eps > 0 or eps == float("inf"):
-        raise ValueError(f"condition {name!r}: eps must be a finite number > 0, got {eps}")
-    return eps
-
-
-def validate_conditions(conditions: Any) -> None:
-    """Refuse unknown condition names (``clean``, ``T1``, ``T2`` or ``T_adv_<eps>``)."""
-    if not isinstance(conditions, list) or not conditions:
-        raise ValueError(f"protocol.conditions must be a non-empty list, got {conditions!r}")
-    for name in conditions:
-        if not isinstance(name, str) or (
-            name not in CONDITION_LABELS and not name.startswith(ATTACK_PREFIX)
-        ):
-            raise ValueError(
-                f"protocol.conditions: {name!r} is unknown; expected clean, T1, T2 or T_adv_<eps>"
-            )
-        if name.startswith(ATTACK_PREFIX):
-            attack_eps(name)
-    if len(set(conditions)) != len(conditions):
-        raise ValueError(f"protocol.conditions has duplicates: {conditions!r}")
-
-
-def paper_noise(env_id: str) -> dict[str, float]:
-    """The paper's kernel sizes for ``env_id`` (uniform bound b, Gaussian std; Appendix C), or
-    a toy task's (:data:`lrpg.disturbances.presets.TOY_KERNELS`)."""
-    from lrpg.disturbances.presets import kernel_sizes
-
-    bound, std = kernel_sizes(env_id)
-    return {"uniform_bound": bound, "gaussian_std": std}
-
-
-def paper_conditions(env_id: str) -> list[str]:
-    """The paper's conditions for ``env_id``: clean, T1, T2 and, on MiniGrid, T_adv^0.5/1/2."""
-    from lrpg.disturbances.presets import evaluation_protocol
-
-    return list(evaluation_protocol(env_id))
-
 
 def build_perturbation(name: str, noise: Mapping[str, float], protocol: Mapping[str, Any]) -> Any:
-    """The :class:`~lrpg.disturbances.Perturbation` of a condition (None for ``none``)."""
-    from lrpg.disturbances import GaussianNoise, KLAttack, UniformNoise
-
-    if name == "clean":
-        return None
-    if name == "T1":
-        return UniformNoise(noise["uniform_bound"])
-    if name == "T2":
-        return GaussianNoise(noise["gaussian_std"])
-    return KLAttack(
-        attack_eps(name),
-        norm=protocol["attack_norm"],
-        steps=protocol["attack_steps"],
-        method=protocol["attack_method"],
-    )
+    """The :class:`~lrpg.disturbances.Perturbation` of a condition (None for ``clean``), with
+    the attack settings of ``protocol`` (:func:`lrpg.experiments.paper.perturbation`)."""
+    attack = {
+        "norm": protocol["attack_norm"],
+        "steps": protocol["attack_steps"],
+        "method": protocol["attack_method"],
+    }
+    return perturbation(name, noise, attack)
 
 
 def envs_per_condition(protocol: Mapping[str, Any]) -> int:

@@ -26,73 +26,32 @@ import json
 import os
 import warnings
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from lrpg.experiments.methods import COLUMN_LABELS, TABLE_COLUMNS, get_method
-from lrpg.experiments.protocol import attack_eps, condition_label
+from lrpg.experiments.methods import COLUMN_LABELS, get_method
+from lrpg.experiments.paper import (  # noqa: F401  (LAYOUTS, TableLayout: re-exported)
+    CONTINUOUS_ENV_IDS,
+    ENV_SHORT,
+    LAYOUTS,
+    MINIGRID_ENV_IDS,
+    TABLE_COLUMNS,
+    TableLayout,
+    attack_eps,
+    condition_label,
+)
 from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_save, atomic_write_text
 from lrpg.experiments.tolerances import run_tolerance, variant_name
 
 ENTRY_KEYS = ("env_id", "column", "condition")
 
 
-@dataclass(frozen=True)
-class TableLayout:
-    """One of the paper's tables: which environments, conditions and method families."""
-
-    name: str
-    title: str
-    envs: tuple[str, ...]
-    conditions: tuple[str, ...]
-    families: tuple[str, ...]
-
-
-MINIGRID = (
-    "MiniGrid-LavaGapS6-v0",
-    "MiniGrid-LavaCrossingS9N1-v0",
-    "MiniGrid-Dynamic-Obstacles-6x6-v0",
-)
-CONTINUOUS = ("MountainCarContinuous-v0", "LunarLanderContinuous", "BipedalWalker-v3")
-
-LAYOUTS: tuple[TableLayout, ...] = (
-    TableLayout(
-        "table1",
-        "Table 1: reward of LRPG and baselines on discrete control tasks",
-        MINIGRID,
-        ("clean", "T1", "T2", "T_adv_2"),
-        ("ppo", "a2c"),
-    ),
-    TableLayout(
-        "adversarial",
-        "Extended results (Appendix C.1): adversarial disturbances",
-        MINIGRID,
-        ("clean", "T1", "T2", "T_adv_0.5", "T_adv_1", "T_adv_2"),
-        ("ppo", "a2c"),
-    ),
-    TableLayout(
-        "table4",
-        "Table 4: reward of LRPG and baselines on continuous control tasks",
-        CONTINUOUS,
-        ("clean", "T1", "T2"),
-        ("ppo", "sac"),
-    ),
-)
-
-ENV_SHORT = {
-    "MiniGrid-LavaGapS6-v0": "LavaGap",
-    "MiniGrid-LavaCrossingS9N1-v0": "LavaCrossing",
-    "MiniGrid-Dynamic-Obstacles-6x6-v0": "DynamicObstacles",
-    "MountainCarContinuous-v0": "MountainCar",
-    "LunarLanderContinuous": "LunarLander",
-    "BipedalWalker-v3": "BipedalWalker",
-    "lrpg/SignMatch-v0": "SignMatch",
-    "lrpg/LavaCorridor-v0": "LavaCorridor",
-}
+#: the paper's tables and environment groups (re-exported from lrpg.experiments.paper)
+MINIGRID = MINIGRID_ENV_IDS
+CONTINUOUS = CONTINUOUS_ENV_IDS
 
 
 def env_stem(env_id: str) -> str:
