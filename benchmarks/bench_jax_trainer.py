@@ -16,8 +16,8 @@ average printed):
   ``vmap`` over the N seeds, :func:`lrpg.jax.onpolicy.train`'s program), XLA on one thread;
   compile time reported apart; the rollout alone (``OnPolicy.rollout``) timed too.
 
-FLOPs: XLA's own count (``compiled.cost_analysis()``) of the compiled update, per environment
-step, against the measured rate (the FLOP limit: steps/s at this core's peak, 2 AVX-512 FMA units
+FLOPs: XLA's own count (``cost_analysis()``) of the network's forward pass and of one minibatch's
+loss gradient, per environment step (:func:`network_flops`), against the measured rate (the FLOP limit: steps/s at this core's peak, 2 AVX-512 FMA units
 x 16 float32 lanes x 2 FLOP x the clock).
 
     .venv/bin/python benchmarks/bench_jax_trainer.py                  # ~3 minutes on 2 cores
@@ -94,6 +94,36 @@ def _sb3_round(pool: ProcessPoolExecutor, processes: int, steps: int) -> dict:
     }
 
 
+def _flops(fn, *args) -> float:  # noqa: ANN001
+    import jax
+
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost["flops"])
+
+
+def network_flops(trainer) -> float:  # noqa: ANN001
+    """The network's FLOPs per environment step, XLA's count: the rollout's forward pass plus
+    ``n_epochs`` passes of the loss's forward and backward over the step's row (counted on one
+    minibatch, outside the loops, whose bodies XLA's count of the whole program leaves out)."""
+    import jax
+    import jax.numpy as jnp
+
+    from lrpg.jax import losses
+
+    c = trainer.config
+    net = trainer.net
+    params = net.init(jax.random.key(0))
+    rows = c.batch_size
+    obs = jnp.zeros((rows, *trainer.env.observation_shape), jnp.float32)
+    zeros = jnp.zeros((rows,), jnp.float32)
+    batch = losses.Batch(obs, jnp.zeros((rows,), jnp.int32), zeros, zeros, zeros, zeros)
+    grad = jax.grad(lambda p: losses.loss(net, p, batch, c.loss)[0])
+    forward = _flops(lambda p: net.apply(p, obs), params) / rows
+    update = _flops(grad, params) / rows
+    return forward + c.epochs * update
+
+
 class JaxAgents:
     """N agents' compiled ``updates``-rollout program and rollout-only program."""
 
@@ -131,9 +161,7 @@ class JaxAgents:
         self.program = jax.jit(run).lower(self.state).compile()
         self.compile_seconds = time.perf_counter() - start
         self.rollout_program = jax.jit(rollouts).lower(self.state).compile()
-        cost = self.program.cost_analysis()
-        cost = cost[0] if isinstance(cost, list) else cost
-        self.flops_per_step = float(cost.get("flops", float("nan"))) / self.steps
+        self.flops_per_step = network_flops(trainer)
 
     def time(self) -> tuple[float, float]:
         """Seconds for the whole program and for its rollouts alone."""
