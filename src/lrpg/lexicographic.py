@@ -58,6 +58,7 @@ from typing import Any, Literal
 
 # eq. 1's projected step ``max(0, lam + eta * violation)``: one definition, in the exact tabular
 # solver (the lowest layer), used here too
+from lrpg._checks import NONNEGATIVE, UNIT_INTERVAL, Bounds, check_number
 from lrpg.theory.tabular_lrpg import multiplier_step
 
 __all__ = ["LexicographicConfig", "LexicographicState", "multiplier_step"]
@@ -128,29 +129,13 @@ class LexicographicConfig:
 
     def __post_init__(self) -> None:
         for name in ("beta1", "beta2", "eta", "tolerance"):
-            value = getattr(self, name)
-            if (
-                not isinstance(value, (int, float))
-                or isinstance(value, bool)
-                or not math.isfinite(value)
-            ):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-            if value < 0:
-                raise ValueError(f"{name} must be >= 0, got {value!r}")
+            check_number(name, getattr(self, name), NONNEGATIVE)
         if self.beta1 + self.beta2 <= 0:
             raise ValueError(
                 f"beta1 + beta2 must be > 0, got beta1={self.beta1!r}, beta2={self.beta2!r}"
             )
-        if not isinstance(self.window, int) or isinstance(self.window, bool) or self.window < 1:
-            raise ValueError(f"window must be an integer >= 1, got {self.window!r}")
-        if (
-            not isinstance(self.warmup_fraction, (int, float))
-            or isinstance(self.warmup_fraction, bool)
-            or not 0.0 <= self.warmup_fraction <= 1.0
-        ):
-            raise ValueError(
-                f"warmup_fraction must be a number in [0, 1], got {self.warmup_fraction!r}"
-            )
+        check_number("window", self.window, Bounds(low=1, integer=True))
+        check_number("warmup_fraction", self.warmup_fraction, UNIT_INTERVAL)
         for name, allowed in _CHOICES.items():
             if getattr(self, name) not in allowed:
                 expected = " or ".join(repr(a) for a in allowed)

@@ -192,8 +192,8 @@ def test_design_kernel_and_reference_are_used() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"epsilon": -0.1}, r"epsilon = -0\.1: expected a finite number >= 0"),
-        ({"epsilon": 0.1, "eta": float("nan")}, r"eta = nan"),
+        ({"epsilon": -0.1}, r"epsilon must be a finite number >= 0, got -0\.1"),
+        ({"epsilon": 0.1, "eta": float("nan")}, r"eta must be a finite number >= 0, got nan"),
         ({"epsilon": 0.1, "parameterisation": "tanh"}, r"parameterisation = 'tanh'"),
         ({"epsilon": 0.1, "n_iterations": 0}, r"n_iterations = 0"),
         ({"epsilon": 0.1, "T_design": np.eye(3)}, r"T_design has shape \(3, 3\)"),

@@ -37,27 +37,12 @@ from stable_baselines3.common.type_aliases import (
     Schedule,
 )
 
+from lrpg._checks import NONNEGATIVE, POSITIVE, UNIT_INTERVAL, check_number
 from lrpg.algorithms._lrpg import ExtraLoss, PolicyEvaluation
 from lrpg.algorithms.ppo import LRPPO
 from lrpg.disturbances import KLAttack, policy_kl
 
 SelfSAPPO = TypeVar("SelfSAPPO", bound="SAPPO")
-
-
-def _check_number(
-    name: str, value: Any, low: float, low_inclusive: bool, high: float | None = None
-) -> float:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value)
-    if ok:
-        ok = value >= low if low_inclusive else value > low
-    if ok and high is not None:
-        ok = value <= high
-    if not ok:
-        bound = f"{'>=' if low_inclusive else '>'} {low:g}" + (
-            f" and <= {high:g}" if high is not None else ""
-        )
-        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-    return float(value)
 
 
 def default_attack_eps(env: Any) -> float:
@@ -143,13 +128,11 @@ class SAPPO(LRPPO):
         eps_ramp_fraction: float = 0.0,
         _init_setup_model: bool = True,
     ):
-        self.kappa = _check_number("kappa", kappa, 0.0, True)
+        self.kappa = check_number("kappa", kappa, NONNEGATIVE)
         self.attack_eps = (
-            None if attack_eps is None else _check_number("attack_eps", attack_eps, 0.0, False)
+            None if attack_eps is None else check_number("attack_eps", attack_eps, POSITIVE)
         )
-        self.eps_ramp_fraction = _check_number(
-            "eps_ramp_fraction", eps_ramp_fraction, 0.0, True, 1.0
-        )
+        self.eps_ramp_fraction = check_number("eps_ramp_fraction", eps_ramp_fraction, UNIT_INTERVAL)
         # validates steps, norm and method now rather than at the first update
         KLAttack(1.0, norm=attack_norm, steps=attack_steps, method=attack_method)
         self.attack_steps = attack_steps

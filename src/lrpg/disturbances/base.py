@@ -8,13 +8,18 @@ SA-PPO's regulariser) and around a policy at evaluation.
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
+
+from lrpg._checks import (  # noqa: F401  (re-exported for the disturbances and evaluation)
+    check_nonnegative_int,
+    check_positive,
+    check_positive_int,
+)
 
 
 class Perturbation(ABC):
@@ -60,31 +65,6 @@ class Perturbation(ABC):
                 "for dict observations (raw MiniGrid) apply minigrid.wrappers.ImgObsWrapper first"
             )
         return gym.spaces.Box(-np.inf, np.inf, shape=space.shape, dtype=np.float32)
-
-
-def check_positive(name: str, value: Any) -> float:
-    """Return ``value`` as a float, or raise ``ValueError`` unless it is finite and > 0."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return number
-
-
-def check_positive_int(name: str, value: Any) -> int:
-    """Return ``value`` as an int, or raise ``ValueError`` unless it is an integer >= 1."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
-def check_nonnegative_int(name: str, value: Any) -> int:
-    """Return ``value`` as an int, or raise ``ValueError`` unless it is an integer >= 0 (a seed)."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-    return int(value)
 
 
 def as_float(obs: torch.Tensor) -> torch.Tensor:

@@ -16,14 +16,14 @@ names it, before anything is written to disk.
 from __future__ import annotations
 
 import copy
-import math
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from functools import cache
 from importlib import resources
 from typing import Any
 
 import yaml
 
+from lrpg._checks import FINITE, NONNEGATIVE, POSITIVE, Bounds, is_number, matches_type
 from lrpg.experiments.methods import ALGO_FAMILIES, get_method, known_method_names
 from lrpg.experiments.protocol import (
     DEFAULT_PROTOCOL,
@@ -180,11 +180,7 @@ def _type_names(types: tuple[type, ...]) -> str:
 
 
 def _check_value(value: Any, types: tuple[type, ...], where: str) -> None:
-    # bool is an int subclass: accept it only where bool is expected
-    ok = isinstance(value, types) and not (
-        isinstance(value, bool) and bool not in types and int in types
-    )
-    if not ok:
+    if not matches_type(value, types):
         raise ValueError(
             f"{where} must be {_type_names(types)}, got {value!r} ({type(value).__name__})"
         )
@@ -253,17 +249,28 @@ MAX_SEED = SEED_LIMIT - 1 - MAX_N_ENVS
 POLICY_NAMES: tuple[str, ...] = ("MlpPolicy", "CnnPolicy", "MultiInputPolicy")
 
 
-def _in(low: float, high: float) -> tuple[str, Callable[[float], bool]]:
-    return f"a finite number in [{low:g}, {high:g}]", lambda v: low <= v <= high
+def _in(low: float, high: float) -> Bounds:
+    return Bounds(low=low, high=high)
 
 
-_POSITIVE = ("a finite number > 0", lambda v: v > 0)
-_NONNEGATIVE = ("a finite number >= 0", lambda v: v >= 0)
-_AT_LEAST_1 = ("an integer >= 1", lambda v: v >= 1)
+_POSITIVE = POSITIVE
+_NONNEGATIVE = NONNEGATIVE
+_AT_LEAST_1 = Bounds(low=1, integer=True)
+
+
+class _GradientSteps(Bounds):
+    """SAC's ``gradient_steps``: an integer >= 1, or -1."""
+
+    def __str__(self) -> str:
+        return "an integer >= 1, or -1 (one per environment step)"
+
+    def contains(self, value: float) -> bool:
+        return value == -1 or super().contains(value)
+
 
 #: hyperparameter -> (the allowed range in words, the check); None values (where the type
 #: allows them) are not checked, nor are strings (SAC's "auto" settings are checked below)
-HYPERPARAM_RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
+HYPERPARAM_RANGES: dict[str, Bounds] = {
     "learning_rate": _POSITIVE,
     "gamma": _in(0, 1),
     "gae_lambda": _in(0, 1),
@@ -274,8 +281,8 @@ HYPERPARAM_RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
     "max_grad_norm": _POSITIVE,
     "target_kl": _POSITIVE,
     "rms_prop_eps": _POSITIVE,
-    "tau": ("a finite number in (0, 1]", lambda v: 0 < v <= 1),
-    "n_envs": (f"an integer in [1, {MAX_N_ENVS}]", lambda v: 1 <= v <= MAX_N_ENVS),
+    "tau": Bounds(low=0, high=1, low_open=True),
+    "n_envs": Bounds(low=1, high=MAX_N_ENVS, integer=True),
     "n_timesteps": _AT_LEAST_1,
     "n_steps": _AT_LEAST_1,
     "batch_size": _AT_LEAST_1,
@@ -283,12 +290,9 @@ HYPERPARAM_RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
     "stats_window_size": _AT_LEAST_1,
     "buffer_size": _AT_LEAST_1,
     "target_update_interval": _AT_LEAST_1,
-    "learning_starts": ("an integer >= 0", lambda v: v >= 0),
-    "gradient_steps": (
-        "an integer >= 1, or -1 (one per environment step)",
-        lambda v: v >= 1 or v == -1,
-    ),
-    "sde_sample_freq": ("an integer >= -1", lambda v: v >= -1),
+    "learning_starts": Bounds(low=0, integer=True),
+    "gradient_steps": _GradientSteps(low=1, integer=True),
+    "sde_sample_freq": Bounds(low=-1, integer=True),
     # a checkpoint at least every this fraction of the run's steps; 0: none
     "checkpoint_fraction": _in(0, 1),
 }
@@ -297,12 +301,11 @@ HYPERPARAM_RANGES: dict[str, tuple[str, Callable[[float], bool]]] = {
 DEVICE_PATTERN = r"cpu|auto|cuda(:\d+)?|mps"
 
 
-def _check_range(value: Any, allowed: tuple[str, Callable[[float], bool]], where: str) -> None:
-    text, ok = allowed
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+def _check_range(value: Any, allowed: Bounds, where: str) -> None:
+    if not is_number(value):
         return  # types are checked elsewhere
-    if not math.isfinite(value) or not ok(value):
-        raise ValueError(f"{where} must be {text}, got {value!r}")
+    if not allowed.contains(value):
+        raise ValueError(f"{where} must be {allowed}, got {value!r}")
 
 
 def _check_layers(value: Any, where: str) -> None:
@@ -373,11 +376,7 @@ def validate_ranges(config: Mapping[str, Any]) -> None:
         else:
             _check_layers(arch, arch_where)
     if "log_std_init" in policy_kwargs:
-        _check_range(
-            policy_kwargs["log_std_init"],
-            ("a finite number", lambda v: True),
-            f"{where}: policy_kwargs.log_std_init",
-        )
+        _check_range(policy_kwargs["log_std_init"], FINITE, f"{where}: policy_kwargs.log_std_init")
     for key, value in config["noise"].items():
         _check_range(value, _POSITIVE, f"noise.{key}")
     _validate_protocol_ranges(config["protocol"])

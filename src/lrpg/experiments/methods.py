@@ -32,6 +32,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from lrpg._checks import NONNEGATIVE, check_number, matches_type
 from lrpg.experiments.paper import (  # noqa: F401  (TABLE_COLUMNS: re-exported)
     DESIGN_KERNEL_CONDITIONS,
     PAPER_METHODS,
@@ -117,7 +118,7 @@ class MethodSpec:
             allowed |= set(SA_PPO_OPTION_TYPES)
             for key, types in SA_PPO_OPTION_TYPES.items():
                 value = options.get(key)
-                if key in options and (not isinstance(value, types) or isinstance(value, bool)):
+                if key in options and not matches_type(value, types):
                     raise ValueError(
                         f"method_options.{key} of {self.name!r} must be "
                         f"{' or '.join(t.__name__ for t in types)}, got {value!r}"
@@ -161,12 +162,8 @@ class MethodSpec:
                     f"method_options of {self.name!r} set kt_target={options['kt_target']!r} and "
                     f"kt_gradient={options['kt_gradient']!r}, which disagree; set kt_gradient only"
                 )
-        if "kappa" in options and (
-            not isinstance(options["kappa"], (int, float)) or options["kappa"] < 0
-        ):
-            raise ValueError(
-                f"method_options.kappa of {self.name!r} must be a number >= 0, got {options['kappa']!r}"
-            )
+        if "kappa" in options:
+            check_number(f"method_options.kappa of {self.name!r}", options["kappa"], NONNEGATIVE)
 
     def algorithm_kwargs(
         self, options: Mapping[str, Any], noise: Mapping[str, float]

@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import lu_factor, lu_solve
 
+from lrpg._checks import NONNEGATIVE, check_number
 from lrpg.theory.domdp import DOMDP, FloatArray, check_kernel, check_policy
 from lrpg.theory.planning import optimal_value
 from lrpg.theory.values import (
@@ -306,8 +307,7 @@ def tabular_lrpg(
     values = {"epsilon": epsilon, "learning_rate": learning_rate, "eta": eta, "lam0": lam0}
     values |= {"beta1": beta1, "beta2": beta2}
     for name, value in values.items():
-        if not np.isfinite(value) or value < 0:
-            raise ValueError(f"{name} = {value}: expected a finite number >= 0")
+        check_number(name, value, NONNEGATIVE)
     if parameterisation not in ("softmax", "direct"):
         raise ValueError(f"parameterisation = {parameterisation!r}: expected 'softmax' or 'direct'")
     if weights not in ("lagrangian", "paper"):
