@@ -9,5 +9,6 @@
 * :mod:`~lrpg.experiments.train` -- one run: build, train, save, evaluate.
 * :mod:`~lrpg.experiments.protocol` -- the evaluation protocol of Section 6 / Appendix C.
 * :mod:`~lrpg.experiments.runner` -- sweeps on a local process pool or Ray, resumable.
-* :mod:`~lrpg.experiments.report` -- the paper's tables (Markdown, LaTeX, CSV) and plots.
+* :mod:`~lrpg.experiments.report` -- the paper's tables (Markdown, LaTeX, CSV) and plots: a
+  package with one module per job (loading, statistics, render, plots, build).
 """

@@ -67,6 +67,13 @@ ENV_SHORT: dict[str, str] = {
     "lrpg/LavaCorridor-v0": "LavaCorridor",
 }
 
+
+def env_stem(env_id: str) -> str:
+    """The short name of an environment in file names (``lrpg/SignMatch-v0`` -> ``SignMatch``;
+    an unknown namespaced id keeps its name with ``/`` as ``-``)."""
+    return ENV_SHORT.get(env_id, env_id).replace("/", "-")
+
+
 # ----------------------------------------------------------------------------------------------
 # kernel sizes (Appendix C)
 # ----------------------------------------------------------------------------------------------

@@ -1,0 +1,103 @@
+"""The report's input: the complete runs of sweep directories, their episodes and training logs."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from lrpg.experiments.methods import get_method
+from lrpg.experiments.rundir import PROGRESS_FILE, RunDir
+from lrpg.experiments.tolerances import run_tolerance, variant_name
+
+
+def find_runs(sweep_dirs: Iterable[str | os.PathLike[str]]) -> list[RunDir]:
+    """Complete runs (``DONE`` present) under the given sweep or run directories."""
+    runs: list[RunDir] = []
+    for root in map(Path, sweep_dirs):
+        if not root.is_dir():
+            raise ValueError(f"report input {str(root)!r} is not a directory")
+        candidates = [root] if RunDir(root).config_path.exists() else sorted(root.iterdir())
+        for path in candidates:
+            if path.is_dir() and not path.name.startswith("_") and RunDir(path).is_complete:
+                runs.append(RunDir(path))
+    return runs
+
+
+def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
+    """One row per evaluation episode: env_id, method, column, algo, seed, condition,
+    episode, return, length, tolerance.
+
+    ``tolerance`` is the lexicographic tolerance the run's config sets explicitly (NaN when it
+    sets none); such a run's ``method`` is its variant, ``<method>-tol<t>``."""
+    rows: list[dict[str, Any]] = []
+    for run in runs:
+        evaluation = run.read_evaluation()
+        info = evaluation["run"]
+        column = get_method(info["method"]).column
+        tolerance = run_tolerance(run.read_config()) if run.config_path.exists() else None
+        for condition, data in evaluation["conditions"].items():
+            for episode, (ret, length) in enumerate(
+                zip(data["returns"], data["lengths"], strict=True)
+            ):
+                rows.append(
+                    {
+                        "env_id": info["env_id"],
+                        "method": variant_name(info["method"], tolerance),
+                        "column": column,
+                        "algo": info["algo"],
+                        "seed": info["seed"],
+                        "condition": condition,
+                        "episode": episode,
+                        "return": float(ret),
+                        "length": int(length),
+                        "tolerance": float("nan") if tolerance is None else tolerance,
+                    }
+                )
+    columns = [
+        "env_id",
+        "method",
+        "column",
+        "algo",
+        "seed",
+        "condition",
+        "episode",
+        "return",
+        "length",
+        "tolerance",
+    ]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def learning_curves(runs: Sequence[RunDir]) -> pd.DataFrame:
+    """Training curves from each run's ``progress.csv``: env_id, method, seed, timesteps, return
+    (SB3's ``rollout/ep_rew_mean``)."""
+    frames = []
+    for run in runs:
+        path = run.file(PROGRESS_FILE)
+        if not path.exists() or path.stat().st_size == 0:
+            continue
+        progress = pd.read_csv(path)
+        if "rollout/ep_rew_mean" not in progress or "time/total_timesteps" not in progress:
+            continue
+        progress = progress[["time/total_timesteps", "rollout/ep_rew_mean"]].dropna()
+        config = run.read_config()
+        frames.append(
+            pd.DataFrame(
+                {
+                    "env_id": config["env_id"],
+                    "method": config["method"],
+                    "seed": config["seed"],
+                    "timesteps": progress["time/total_timesteps"].to_numpy(),
+                    "return": progress["rollout/ep_rew_mean"].to_numpy(),
+                }
+            )
+        )
+    return (
+        pd.concat(frames, ignore_index=True)
+        if frames
+        else pd.DataFrame(columns=["env_id", "method", "seed", "timesteps", "return"])
+    )
