@@ -240,9 +240,8 @@ def plot_robustness_curves(curves: pd.DataFrame, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from lrpg.experiments.paper import ENV_SHORT
+    from lrpg.experiments.paper import ENV_SHORT, env_stem
     from lrpg.experiments.protocol import condition_label
-    from lrpg.experiments.report import env_stem
     from lrpg.experiments.rundir import atomic_save
 
     written = []
