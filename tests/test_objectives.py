@@ -219,3 +219,15 @@ def test_kd_is_invariant_to_a_constant_shift_of_q(
     d = kd.disadvantage(p, q, values)
     assert th.allclose(kd.disadvantage(p, q, values + shift), d, atol=1e-9)
     assert th.equal(kd.disadvantage(p, p, values), th.zeros(batch, dtype=th.float64))
+
+
+def test_models_pickled_with_the_old_target_word_load_with_its_gradient_side() -> None:
+    """Objects saved before the rename hold ``target``; unpickling gives the same side."""
+    for target, gradient in (("paper", "clean"), ("clean", "disturbed")):
+        old = KT.__new__(KT)
+        old.__setstate__({"kernel": Shift(0.0), "target": target})
+        assert old.gradient == gradient and not hasattr(old, "target")
+    with pytest.warns(FutureWarning, match="gradient='disturbed'"):
+        assert KT(Shift(0.0), target="clean").gradient == "disturbed"
+    with pytest.raises(ValueError, match="disagree"):
+        KT(Shift(0.0), gradient="clean", target="clean")
