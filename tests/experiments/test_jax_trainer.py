@@ -147,3 +147,32 @@ def test_lrpg_train_jax_end_to_end(tmp_path, capsys):
     assert main(["evaluate", str(run_dir), "--no-progress"]) == 0
     assert main(["report", str(tmp_path), "--reps", "50", "--no-plots"]) == 0
     assert "1 complete runs" in capsys.readouterr().out
+
+
+def test_a_hung_compiled_call_is_dispatched_again_and_then_refused() -> None:
+    """The watchdog around each compiled call: a result that never becomes ready is retried
+    from the same state (here the second attempt succeeds), and after every attempt timed out
+    the error names the problem and what to do."""
+    pytest.importorskip("jax.numpy")
+    import jax.numpy as jnp
+
+    from lrpg.experiments.jax_trainer import XLAHangError, run_guarded, wait_until_ready
+
+    class NeverReady:
+        def is_ready(self) -> bool:
+            return False
+
+    assert not wait_until_ready([NeverReady()], timeout_s=0.05, poll_s=0.01)
+    assert wait_until_ready([jnp.ones(2)], timeout_s=0.05)
+
+    calls: list[int] = []
+
+    def call(state):  # type: ignore[no-untyped-def]
+        calls.append(state)
+        return state + 1, jnp.zeros(1)
+
+    verdicts = iter([False, True])
+    new_state, _ = run_guarded(call, 5, timeout_s=0.01, wait=lambda leaves, t: next(verdicts))
+    assert new_state == 6 and calls == [5, 5]  # the retry started from the same state
+    with pytest.raises(XLAHangError, match="no progress"):
+        run_guarded(call, 5, timeout_s=0.01, retries=1, wait=lambda leaves, t: False)

@@ -50,6 +50,61 @@ TRAINERS: tuple[str, ...] = ("sb3", "jax")
 #: rollouts per compiled call (a ``lax.scan`` over updates); progress is reported between calls
 CHUNK_UPDATES = 10
 
+#: seconds the first compiled call of a cell may take before it counts as hung; later calls
+#: may take ``HANG_FACTOR`` times the slowest call so far, but never less than ``MIN_HANG_S``
+FIRST_CALL_HANG_S = 900.0
+HANG_FACTOR = 20.0
+MIN_HANG_S = 120.0
+
+#: how often a hung call is dispatched again before the cell fails
+HANG_RETRIES = 2
+
+
+class XLAHangError(RuntimeError):
+    """A compiled call's result never arrived (docs/jax.md, "Known issue")."""
+
+
+def wait_until_ready(leaves: Sequence[Any], timeout_s: float, poll_s: float = 0.05) -> bool:
+    """Whether every array in ``leaves`` became ready within ``timeout_s`` (polling
+    ``is_ready()``, so a wedged XLA computation cannot block the caller forever)."""
+    deadline = time.monotonic() + timeout_s
+    while not all(leaf.is_ready() for leaf in leaves):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(poll_s)
+    return True
+
+
+def run_guarded(
+    call: Any, state: Any, timeout_s: float, retries: int = HANG_RETRIES, wait: Any = None
+) -> tuple[Any, Any]:
+    """``call(state)`` with a watchdog: if its result is not ready within ``timeout_s``, the
+    same call is dispatched again from the same ``state`` (a pure function of it, so the retry
+    gives exactly the result the first call would have), up to ``retries`` times.
+
+    This works around an intermittent wedge of XLA's CPU runtime seen on this project's 2-core
+    machine: the result never arrives while every XLA thread sits idle (docs/jax.md). A new
+    dispatch runs on the same, idle, thread pool.
+
+    :raises XLAHangError: when every attempt timed out.
+    """
+    import jax
+
+    wait = wait_until_ready if wait is None else wait
+    for attempt in range(retries + 1):
+        new_state, metrics = call(state)
+        if wait(jax.tree.leaves((new_state, metrics)), timeout_s):
+            return new_state, metrics
+        print(
+            f"warning: a compiled JAX call made no progress for {timeout_s:.0f} s "
+            f"(attempt {attempt + 1} of {retries + 1}); dispatching it again (docs/jax.md)",
+            flush=True,
+        )
+    raise XLAHangError(
+        f"a compiled JAX call made no progress for {timeout_s:.0f} s, {retries + 1} times; "
+        "run the same command again (finished cells are kept; docs/jax.md, 'Known issue')"
+    )
+
 
 def trainer_of(config: Mapping[str, Any]) -> str:
     """The trainer a run config asks for (``sb3`` unless ``hyperparams.trainer`` says ``jax``)."""
@@ -206,9 +261,13 @@ def train_cell(
         compile_seconds = time.perf_counter() - compile_start
         history = []
         bar = _bar(n_updates * per_update, progress, f"jax x{len(seeds)}")
+        slowest = 0.0
         for length in lengths:
-            state, metrics = compiled[length](state)
+            timeout = FIRST_CALL_HANG_S if not history else max(MIN_HANG_S, HANG_FACTOR * slowest)
+            call_start = time.perf_counter()
+            state, metrics = run_guarded(compiled[length], state, timeout)
             history.append(jax.device_get(metrics))
+            slowest = max(slowest, time.perf_counter() - call_start)
             bar.update(length * per_update)
         bar.close()
         metrics = jax.tree.map(lambda *m: np.concatenate(m), *history)
