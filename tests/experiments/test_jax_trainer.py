@@ -164,6 +164,10 @@ def test_a_hung_compiled_call_is_dispatched_again_and_then_refused() -> None:
 
     assert not wait_until_ready([NeverReady()], timeout_s=0.05, poll_s=0.01)
     assert wait_until_ready([jnp.ones(2)], timeout_s=0.05)
+    import jax
+
+    # the training state holds typed PRNG keys, which have no is_ready()
+    assert wait_until_ready(jax.tree.leaves((jax.random.key(0), jnp.ones(2))), timeout_s=0.05)
 
     calls: list[int] = []
 

@@ -66,9 +66,14 @@ class XLAHangError(RuntimeError):
 
 def wait_until_ready(leaves: Sequence[Any], timeout_s: float, poll_s: float = 0.05) -> bool:
     """Whether every array in ``leaves`` became ready within ``timeout_s`` (polling
-    ``is_ready()``, so a wedged XLA computation cannot block the caller forever)."""
+    ``is_ready()``, so a wedged XLA computation cannot block the caller forever).
+
+    Leaves without ``is_ready`` (typed PRNG key arrays) are skipped: the outputs of one compiled
+    call become ready together, so the other leaves decide.
+    """
+    arrays = [leaf for leaf in leaves if hasattr(leaf, "is_ready")]
     deadline = time.monotonic() + timeout_s
-    while not all(leaf.is_ready() for leaf in leaves):
+    while not all(leaf.is_ready() for leaf in arrays):
         if time.monotonic() > deadline:
             return False
         time.sleep(poll_s)
