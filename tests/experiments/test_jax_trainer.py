@@ -176,7 +176,9 @@ def test_a_hung_compiled_call_is_dispatched_again_and_then_refused() -> None:
         return state + 1, jnp.zeros(1)
 
     verdicts = iter([False, True])
-    new_state, _ = run_guarded(call, 5, timeout_s=0.01, wait=lambda leaves, t: next(verdicts))
+    new_state, _ = run_guarded(
+        call, 5, timeout_s=0.01, retries=1, wait=lambda leaves, t: next(verdicts)
+    )
     assert new_state == 6 and calls == [5, 5]  # the retry started from the same state
     with pytest.raises(XLAHangError, match="no progress"):
         run_guarded(call, 5, timeout_s=0.01, retries=1, wait=lambda leaves, t: False)

@@ -56,8 +56,10 @@ FIRST_CALL_HANG_S = 900.0
 HANG_FACTOR = 20.0
 MIN_HANG_S = 120.0
 
-#: how often a hung call is dispatched again before the cell fails
-HANG_RETRIES = 2
+#: how often a hung call is dispatched again in the same process before the cell fails. 0: in
+#: the one case measured (docs/jax.md) the re-dispatched call wedged too, so the cell fails at
+#: once with an error that says to run the command again (a fresh process); finished cells are kept
+HANG_RETRIES = 0
 
 
 class XLAHangError(RuntimeError):
@@ -87,9 +89,11 @@ def run_guarded(
     same call is dispatched again from the same ``state`` (a pure function of it, so the retry
     gives exactly the result the first call would have), up to ``retries`` times.
 
-    This works around an intermittent wedge of XLA's CPU runtime seen on this project's 2-core
-    machine: the result never arrives while every XLA thread sits idle (docs/jax.md). A new
-    dispatch runs on the same, idle, thread pool.
+    This guards against a wedge of XLA's CPU runtime seen on this project's 2-core machine: the
+    result never arrives while every XLA thread sits idle (docs/jax.md). Without it the process
+    waits forever; with it the cell fails with a message naming the problem. Whether a new
+    dispatch in the same process helps is not established (in the one case tried it wedged too),
+    hence ``retries=0`` by default.
 
     :raises XLAHangError: when every attempt timed out.
     """
