@@ -16,6 +16,7 @@ Heavy names (anything that needs torch) are imported lazily, so ``import lrpg`` 
 ``lrpg.theory`` stay fast and torch-free.
 """
 
+# ruff: noqa: F401 -- the TYPE_CHECKING imports are the lazy names, listed in __all__ via _LAZY
 from __future__ import annotations
 
 import importlib
@@ -69,31 +70,7 @@ _LAZY: dict[str, str] = {
     "MiniGridCNN": "lrpg.nets",
 }
 
-__all__ = [
-    "__version__",
-    "Perturbation",
-    "UniformNoise",
-    "GaussianNoise",
-    "CustomNoise",
-    "MatrixKernel",
-    "KLAttack",
-    "RandomAttack",
-    "CriticAttack",
-    "NoisyObservation",
-    "evaluate",
-    "robustness_regret_estimate",
-    "evaluate_protocol",
-    "LexicographicState",
-    "LexicographicConfig",
-    "KT",
-    "KD",
-    "LRA2C",
-    "LRPPO",
-    "LRSAC",
-    "SAPPO",
-    "MiniGridCNN",
-]
-assert set(__all__) == {"__version__", *_LAZY}  # one list of public names
+__all__ = ["__version__", *_LAZY]
 
 
 def __getattr__(name: str) -> Any:

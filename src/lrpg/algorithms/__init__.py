@@ -3,6 +3,7 @@
 Names are resolved lazily so that importing one algorithm does not import the others.
 """
 
+# ruff: noqa: F401 -- the TYPE_CHECKING imports are the lazy names, listed in __all__ via _LAZY
 from __future__ import annotations
 
 import importlib
@@ -21,8 +22,7 @@ _LAZY: dict[str, str] = {
     "SAPPO": "lrpg.algorithms.sappo",
 }
 
-__all__ = ["LRA2C", "LRPPO", "LRSAC", "SAPPO"]
-assert set(__all__) == set(_LAZY)  # one list of public names
+__all__ = list(_LAZY)
 
 
 def __getattr__(name: str) -> Any:
