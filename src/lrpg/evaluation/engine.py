@@ -157,11 +157,13 @@ def run_conditions(
     n_episodes: int,
     seed: int,
     deterministic: bool,
-    noise_seed: int,
+    perturbation_seed: int | None = None,
     progress_bar: bool = False,
 ) -> dict[str, EvaluationResult]:
     """Run ``n_episodes`` episodes of every condition; ``venv`` has ``len(conditions) * size``
-    slots. Returns condition name -> :class:`EvaluationResult`, in the conditions' order."""
+    slots. The disturbances' streams are seeded from ``perturbation_seed`` (default ``seed``).
+    Returns condition name -> :class:`EvaluationResult`, in the conditions' order."""
+    noise_seed = int(seed if perturbation_seed is None else perturbation_seed)
     n_conditions, size = len(conditions), conditions.size
     returns = np.zeros((n_conditions, n_episodes), dtype=np.float64)
     lengths = np.zeros((n_conditions, n_episodes), dtype=np.int64)

@@ -76,7 +76,7 @@ def evaluate(
             n_episodes,
             seed,
             deterministic,
-            noise_seed=int(seed if perturbation_seed is None else perturbation_seed),
+            perturbation_seed=perturbation_seed,
             progress_bar=progress_bar,
         )
     finally:
@@ -137,7 +137,7 @@ def evaluate_protocol(
             n_episodes,
             seed,
             deterministic,
-            noise_seed=int(seed if perturbation_seed is None else perturbation_seed),
+            perturbation_seed=perturbation_seed,
             progress_bar=progress_bar,
         )
     finally:
