@@ -242,7 +242,7 @@ def plot_robustness_curves(curves: pd.DataFrame, out: Path) -> list[Path]:
 
     from lrpg.experiments.paper import ENV_SHORT, env_stem
     from lrpg.experiments.protocol import condition_label
-    from lrpg.experiments.rundir import atomic_save
+    from lrpg.experiments.report.plots import save_figure
 
     written = []
     colors = {m: f"C{i % 10}" for i, m in enumerate(sorted(curves["method"].unique()))}
@@ -270,11 +270,7 @@ def plot_robustness_curves(curves: pd.DataFrame, out: Path) -> list[Path]:
         axes[0][0].set_ylabel("evaluation return (median, agents' range)")
         axes[0][-1].legend(fontsize="small")
         fig.suptitle(ENV_SHORT.get(env_id, env_id))
-        fig.tight_layout()
-        path = out / f"curves_{env_stem(env_id)}.png"
-        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out, f"curves_{env_stem(env_id)}"))
     return written
 
 

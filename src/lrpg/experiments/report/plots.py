@@ -19,6 +19,17 @@ from lrpg.experiments.report.statistics import (
 from lrpg.experiments.rundir import atomic_save
 
 
+def save_figure(fig: object, out: Path, stem: str) -> Path:
+    """Lay out ``fig``, write it atomically to ``out/<stem>.png`` (120 dpi) and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()  # type: ignore[attr-defined]
+    path = out / f"{stem}.png"
+    atomic_save(path, lambda p: fig.savefig(p, dpi=120))  # type: ignore[attr-defined]
+    plt.close(fig)
+    return path
+
+
 def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> list[Path]:
     """One PNG per environment: per method (the paper's name), the median over seeds of
     ``rollout/ep_rew_mean`` on a common grid, shaded with the agents' range (min to max). With
@@ -48,11 +59,7 @@ def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> 
         ax.set_ylabel("episode return (training)")
         ax.set_title(ENV_SHORT.get(env_id, env_id))
         ax.legend(fontsize="small")
-        fig.tight_layout()
-        path = out / f"learning_{env_stem(env_id)}.png"
-        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out, f"learning_{env_stem(env_id)}"))
     return written
 
 
@@ -95,11 +102,7 @@ def plot_utility_robustness(entries: pd.DataFrame, out: Path) -> list[Path]:
         axes[0][0].set_ylabel("robustness regret rho")
         axes[0][-1].legend(fontsize="x-small")
         fig.suptitle(ENV_SHORT.get(env_id, env_id))
-        fig.tight_layout()
-        path = out / f"utility_robustness_{env_stem(env_id)}.png"
-        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out, f"utility_robustness_{env_stem(env_id)}"))
     return written
 
 
@@ -153,9 +156,5 @@ def plot_tradeoff(table: pd.DataFrame, out: Path) -> list[Path]:
             ax.set_title(title)
         axes[0][0].legend(fontsize="x-small")
         fig.suptitle(f"{ENV_SHORT.get(env_id, env_id)}: utility-robustness trade-off")
-        fig.tight_layout()
-        path = out / f"tradeoff_{env_stem(env_id)}.png"
-        atomic_save(path, lambda p, fig=fig: fig.savefig(p, dpi=120))
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out, f"tradeoff_{env_stem(env_id)}"))
     return written
