@@ -14,8 +14,8 @@ from hypothesis.extra.numpy import arrays
 
 from lrpg.experiments.config import resolve_run_config
 from lrpg.experiments.report import build_report, find_runs, load_episodes, summarize
-from lrpg.experiments.rundir import DONE_MARKER, RunDir, atomic_write_json, atomic_write_yaml
 from lrpg.experiments.runner import run_name
+from run_fixtures import write_finished_run
 
 LAVAGAP = "MiniGrid-LavaGapS6-v0"
 
@@ -25,17 +25,7 @@ def fake_run(
 ) -> Path:
     """A run directory as a finished run leaves it, with hand-chosen episode returns."""
     config = resolve_run_config(method, LAVAGAP, seed, "quick", ["protocol.conditions=[clean,T1]"])
-    run = RunDir(sweep / run_name(method, LAVAGAP, seed))
-    run.path.mkdir(parents=True)
-    atomic_write_yaml(run.config_path, config)
-    evaluation = {
-        "run": {k: config[k] for k in ("method", "algo", "env_id", "seed", "preset")},
-        "conditions": {c: {"returns": r, "lengths": [10] * len(r)} for c, r in returns.items()},
-    }
-    atomic_write_json(run.evaluation_path, evaluation)
-    if done:
-        run.mark(DONE_MARKER)
-    return run.path
+    return write_finished_run(sweep, run_name(method, LAVAGAP, seed), config, returns, done)
 
 
 @pytest.fixture
@@ -170,19 +160,9 @@ def test_table4_layout_for_continuous_control(tmp_path: Path):
         ("lr_sac_ku", 0, 260.0, 190.0),
     ]:
         config = resolve_run_config(method, "LunarLanderContinuous", seed, "paper")
-        run = RunDir(tmp_path / run_name(method, "LunarLanderContinuous", seed))
-        run.path.mkdir()
-        atomic_write_yaml(run.config_path, config)
-        evaluation = {
-            "run": {k: config[k] for k in ("method", "algo", "env_id", "seed", "preset")},
-            "conditions": {
-                "clean": {"returns": [clean], "lengths": [300]},
-                "T1": {"returns": [t1], "lengths": [300]},
-                "T2": {"returns": [t1 + 10.0], "lengths": [300]},
-            },
-        }
-        atomic_write_json(run.evaluation_path, evaluation)
-        run.mark(DONE_MARKER)
+        returns = {"clean": [clean], "T1": [t1], "T2": [t1 + 10.0]}
+        name = run_name(method, "LunarLanderContinuous", seed)
+        write_finished_run(tmp_path, name, config, returns, length=300)
     build_report([tmp_path], out=tmp_path / "report", reps=100, plots=False)
     assert not (tmp_path / "report" / "table1.md").exists()  # no MiniGrid data
     md = (tmp_path / "report" / "table4.md").read_text().splitlines()

@@ -23,7 +23,6 @@ from lrpg.experiments.report import (
     summarize,
     tradeoff_table,
 )
-from lrpg.experiments.rundir import DONE_MARKER, RunDir, atomic_write_json, atomic_write_yaml
 from lrpg.experiments.runner import SweepSpec, plan_runs, prepare_sweep_dir, run_name
 from lrpg.experiments.tolerances import (
     parse_tolerances,
@@ -33,6 +32,7 @@ from lrpg.experiments.tolerances import (
     variant_name,
     with_tolerance,
 )
+from run_fixtures import write_finished_run
 
 TOY = "lrpg/SignMatch-v0"
 CONDITIONS = ["protocol.conditions=[clean,T1,T2]"]
@@ -165,16 +165,8 @@ def fake_run(
     config = resolve_run_config(method, TOY, seed, "tradeoff-toy", CONDITIONS)
     if tolerance is not None:
         config = with_tolerance(config, tolerance)
-    run = RunDir(sweep / run_name(variant_name(method, tolerance), TOY, seed))
-    run.path.mkdir(parents=True)
-    atomic_write_yaml(run.config_path, config)
-    evaluation = {
-        "run": {k: config[k] for k in ("method", "algo", "env_id", "seed", "preset")},
-        "conditions": {c: {"returns": r, "lengths": [10] * len(r)} for c, r in returns.items()},
-    }
-    atomic_write_json(run.evaluation_path, evaluation)
-    run.mark(DONE_MARKER)
-    return run.path
+    name = run_name(variant_name(method, tolerance), TOY, seed)
+    return write_finished_run(sweep, name, config, returns)
 
 
 @pytest.fixture
