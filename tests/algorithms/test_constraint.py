@@ -90,6 +90,12 @@ def test_the_bound_holds_at_two_tolerances_and_breaks_with_lambda_frozen(algo: s
     for model in (strict, loose, frozen):
         assert model.lexicographic_state.k1_hat == pytest.approx(10.0, abs=0.3)  # J* = 10
     bound = {tol: (1 - tol) * 10.0 for tol in (0.05, 0.3)}
+    # the numbers quoted in the docstring and docs/algorithms.md (shown with `pytest -s`)
+    print(
+        f"{algo}: late means {strict_returns.late_mean():.2f} / {loose_returns.late_mean():.2f} "
+        f"/ {frozen_returns.late_mean():.2f} (5% / 30% / frozen); "
+        f"K_T {k_t(strict):.3f} / {k_t(loose):.3f}"
+    )
     assert strict_returns.late_mean() >= bound[0.05] - 0.3
     assert loose_returns.late_mean() >= bound[0.3] - 0.3
     assert frozen_returns.late_mean() <= bound[0.05] - 2.0
@@ -162,6 +168,7 @@ def test_lr_sac_holds_the_bound_on_the_continuous_probe() -> None:
         ends = [r for t, r in returns.ends if t > LATE * steps]
         bound = (1 - tolerance) * model.lexicographic_state.k1_hat
         late[(tolerance, eta)] = (float(np.mean(ends)), bound)
+    print(f"LR-SAC (late mean, bound): {late}")  # the docstring's numbers, with `pytest -s`
     for key in ((0.05, 1.0), (0.3, 1.0)):
         mean, bound = late[key]
         assert mean >= bound - 0.3, (key, mean, bound)
