@@ -9,12 +9,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lrpg.experiments.config import (
-    HYPERPARAM_TYPES,
     POLICY_KWARGS_TYPES,
     expand_methods,
     parse_override,
     resolve_run_config,
 )
+from lrpg.experiments.methods import ALGO_FAMILIES
+from lrpg.experiments.sb3_arguments import accepted_hyperparams
 
 LAVAGAP = "MiniGrid-LavaGapS6-v0"
 
@@ -128,7 +129,7 @@ def test_override_values_are_yaml():
     assert parse_override("sac:learning_rate=7.3e-4")[2] == 7.3e-4
 
 
-_KNOWN = set().union(*HYPERPARAM_TYPES.values()) | set(POLICY_KWARGS_TYPES)
+_KNOWN = set().union(*(accepted_hyperparams(a) for a in ALGO_FAMILIES)) | set(POLICY_KWARGS_TYPES)
 _SECTIONS = {"hyperparams", "protocol", "noise", "method_options"}
 
 

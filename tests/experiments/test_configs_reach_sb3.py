@@ -173,7 +173,10 @@ def test_sac_continuous_table(env_id, expected, zoo):
     assert isinstance(normalizer, VecNormalize) and normalizer.norm_obs
     assert not normalizer.norm_reward  # the zoo does not normalise SAC; the paper: observations
     assert config["hyperparams"]["n_timesteps"] == steps
-    assert (model.gamma, model.learning_rate, model.tau) == (gamma, lr, tau)
+    assert (model.gamma, model.lr_schedule(1.0), model.tau) == (gamma, lr, tau)
+    # the zoo decays LunarLander's rate linearly to 0 (lin_7.3e-4); the others are constant
+    halfway = lr / 2 if env_id == "LunarLanderContinuous" else lr
+    assert model.lr_schedule(0.5) == pytest.approx(halfway)
     assert model.train_freq.frequency == train_freq
     assert model.gradient_steps == gradient_steps
     actor_layers = [m for m in model.actor.latent_pi if isinstance(m, torch.nn.Linear)]

@@ -32,70 +32,12 @@ from lrpg.experiments.protocol import (
     paper_noise,
     validate_conditions,
 )
+from lrpg.experiments.sb3_arguments import check_hyperparam_types
 
 #: the sections of a run config a ``--set`` override may target (bare keys mean hyperparams)
 OVERRIDE_SECTIONS: tuple[str, ...] = ("hyperparams", "protocol", "noise", "method_options")
 
 _NUMBER = (int, float)
-_OPT_NUMBER = (int, float, type(None))
-
-#: hyperparameters accepted for every family: name -> accepted types
-_COMMON_TYPES: dict[str, tuple[type, ...]] = {
-    "policy": (str,),
-    "n_envs": (int,),
-    "n_timesteps": (int,),
-    "normalize": (bool, dict),
-    "policy_kwargs": (dict,),
-    "learning_rate": _NUMBER,
-    "gamma": _NUMBER,
-    "use_sde": (bool,),
-    "sde_sample_freq": (int,),
-    "stats_window_size": (int,),
-    "device": (str,),
-    "checkpoint_fraction": _NUMBER,
-    "trainer": (str,),  # sb3 (absent) or jax: lrpg.experiments.jax_trainer
-}
-
-#: per-family hyperparameters (SB3 constructor arguments): name -> accepted types
-HYPERPARAM_TYPES: dict[str, dict[str, tuple[type, ...]]] = {
-    "ppo": {
-        **_COMMON_TYPES,
-        "n_steps": (int,),
-        "batch_size": (int,),
-        "n_epochs": (int,),
-        "gae_lambda": _NUMBER,
-        "clip_range": _NUMBER,
-        "clip_range_vf": _OPT_NUMBER,
-        "normalize_advantage": (bool,),
-        "ent_coef": _NUMBER,
-        "vf_coef": _NUMBER,
-        "max_grad_norm": _NUMBER,
-        "target_kl": _OPT_NUMBER,
-    },
-    "a2c": {
-        **_COMMON_TYPES,
-        "n_steps": (int,),
-        "gae_lambda": _NUMBER,
-        "ent_coef": _NUMBER,
-        "vf_coef": _NUMBER,
-        "max_grad_norm": _NUMBER,
-        "rms_prop_eps": _NUMBER,
-        "use_rms_prop": (bool,),
-        "normalize_advantage": (bool,),
-    },
-    "sac": {
-        **_COMMON_TYPES,
-        "buffer_size": (int,),
-        "learning_starts": (int,),
-        "batch_size": (int,),
-        "tau": _NUMBER,
-        "train_freq": (int, list),
-        "gradient_steps": (int,),
-        "ent_coef": (str, int, float),
-        "target_update_interval": (int,),
-        "target_entropy": (str, int, float),
-    },
-}
 
 #: keys of ``hyperparams.policy_kwargs``: name -> accepted types
 POLICY_KWARGS_TYPES: dict[str, tuple[type, ...]] = {
@@ -194,8 +136,12 @@ def _check_section(
 
 
 def validate_hyperparams(hyperparams: Mapping[str, Any], algo: str, where: str) -> None:
-    """Refuse unknown hyperparameters and wrong types (``ValueError`` naming the key)."""
-    _check_section(hyperparams, HYPERPARAM_TYPES[algo], where)
+    """Refuse unknown hyperparameters and wrong types (``ValueError`` naming the key): the keys
+    are SB3's constructor arguments for ``algo`` and the run's own settings
+    (:mod:`lrpg.experiments.sb3_arguments`)."""
+    if not isinstance(hyperparams, Mapping):
+        raise ValueError(f"{where} must be a mapping, got {hyperparams!r}")
+    check_hyperparam_types(hyperparams, algo, where)
     if "policy_kwargs" in hyperparams:
         _check_section(hyperparams["policy_kwargs"], POLICY_KWARGS_TYPES, f"{where}: policy_kwargs")
     for key in ("n_envs", "n_timesteps", "n_steps", "batch_size", "n_epochs"):

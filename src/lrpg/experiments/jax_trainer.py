@@ -159,6 +159,14 @@ def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
         )
     if config["hyperparams"].get("normalize"):
         raise ValueError(f"{where}: 'normalize' (VecNormalize) is not supported by the JAX trainer")
+    from lrpg.experiments.sb3_arguments import schedule_arguments
+
+    for key in schedule_arguments(spec.algo):
+        if isinstance(config["hyperparams"].get(key), str):
+            raise ValueError(
+                f"{where}: {key!r} is a schedule ({config['hyperparams'][key]!r}); the JAX "
+                "trainer takes constant values only; use --trainer sb3"
+            )
     from lrpg.experiments.train import build_model, make_train_env
     from lrpg.jax.export import network_of
     from lrpg.jax.onpolicy import TrainConfig

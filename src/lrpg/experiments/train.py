@@ -33,17 +33,6 @@ from lrpg.experiments.rundir import (
     atomic_write_json,
 )
 
-#: hyperparameters that configure the run, not the SB3 constructor
-RUN_KEYS: tuple[str, ...] = (
-    "policy",
-    "n_envs",
-    "n_timesteps",
-    "normalize",
-    "device",
-    "checkpoint_fraction",
-    "trainer",
-)
-
 
 def _resolve_class(name: str, kind: str) -> type:
     """Map a class name in a YAML file to the class (``MiniGridCNN``, ``ReLU``, ``Adam``)."""
@@ -74,10 +63,15 @@ def policy_kwargs_from_config(policy_kwargs: Mapping[str, Any]) -> dict[str, Any
     return resolved
 
 
-def sb3_kwargs(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The SB3 constructor keyword arguments of a run config (without env and policy)."""
-    hyperparams = dict(config["hyperparams"])
-    kwargs = {key: value for key, value in hyperparams.items() if key not in RUN_KEYS}
+def sb3_kwargs(config: Mapping[str, Any], action_space: Any = None) -> dict[str, Any]:
+    """The SB3 constructor keyword arguments of a run config (without env and policy): the run's
+    own keys dropped, class names, ``"lin_<x>"`` schedules and ``action_noise`` built
+    (:func:`lrpg.experiments.sb3_arguments.constructor_kwargs`; ``action_noise`` needs the
+    environment's ``action_space``)."""
+    from lrpg.experiments.sb3_arguments import constructor_kwargs
+
+    hyperparams = {k: v for k, v in config["hyperparams"].items() if k != "policy"}
+    kwargs = constructor_kwargs(hyperparams, config["algo"], action_space)
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = policy_kwargs_from_config(kwargs["policy_kwargs"])
     return kwargs
@@ -132,7 +126,7 @@ def build_model(
         verbose=verbose,
         tensorboard_log=tensorboard_log,
         device=device or config["hyperparams"].get("device", "cpu"),
-        **sb3_kwargs(config),
+        **sb3_kwargs(config, env.action_space),
         **spec.algorithm_kwargs(config["method_options"], config["noise"]),
     )
 

@@ -39,7 +39,7 @@ LunarLanderContinuous:
   policy: MlpPolicy
   n_timesteps: 500000     # [paper]
   gamma: 0.99             # [paper]
-  learning_rate: 0.00073  # [paper] (zoo: lin_7.3e-4, decaying linearly to 0; the paper prints 7.3e-4)
+  learning_rate: lin_7.3e-4  # [zoo] from 7.3e-4 linearly to 0; the paper prints the initial 7.3e-4
   tau: 0.01               # [paper]
   train_freq: 1           # [paper]
   gradient_steps: 1       # [paper]
