@@ -2,6 +2,7 @@ envs:
 - MiniGrid-LavaGapS6-v0
 methods:
 - a2c
+- lr_a2c_ku
 overrides:
 - trainer=jax
 preset: paper
