@@ -6,19 +6,22 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from lrpg.experiments.run_config import RunConfig
 from lrpg.experiments.rundir import DONE_MARKER, RunDir, atomic_write_json, atomic_write_yaml
 
 
 def write_finished_run(
     sweep: Path,
     name: str,
-    config: Mapping[str, Any],
+    config: RunConfig | Mapping[str, Any],
     returns: Mapping[str, list[float]],
     done: bool = True,
     length: int = 10,
 ) -> Path:
     """``sweep/name`` with ``config.yaml``, an ``evaluation.json`` holding ``returns`` per
     condition (every episode ``length`` steps long) and, when ``done``, the ``DONE`` marker."""
+    if isinstance(config, RunConfig):
+        config = config.as_dict()
     run = RunDir(sweep / name)
     run.path.mkdir(parents=True)
     atomic_write_yaml(run.config_path, dict(config))

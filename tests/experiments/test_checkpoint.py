@@ -214,7 +214,7 @@ def test_checkpoint_fraction_is_validated():
     config = resolve_run_config(
         "ppo", "MiniGrid-LavaGapS6-v0", 0, "quick", ["checkpoint_fraction=0"]
     )
-    assert config["hyperparams"]["checkpoint_fraction"] == 0
+    assert config.hyperparams["checkpoint_fraction"] == 0
 
 
 def test_device_option_is_validated_and_recorded(tmp_path, capsys):

@@ -74,25 +74,23 @@ def test_lexicographic_options_are_checked_by_the_config_class():
     config = resolve_run_config(
         "lr_ppo_ku", LAVAGAP, 0, "quick", ["method_options.lexicographic.warmup_fraction=0.5"]
     )
-    assert config["method_options"]["lexicographic"] == {"warmup_fraction": 0.5}
+    assert config.method_options["lexicographic"] == {"warmup_fraction": 0.5}
 
 
 def test_scoped_overrides_apply_to_their_family_only():
     ppo = resolve_run_config("ppo", LAVAGAP, 0, "quick", ["ppo:n_epochs=3", "a2c:vf_coef=0.7"])
     a2c = resolve_run_config("a2c", LAVAGAP, 0, "quick", ["ppo:n_epochs=3", "a2c:vf_coef=0.7"])
-    assert ppo["hyperparams"]["n_epochs"] == 3 and "vf_coef" not in ppo["hyperparams"]
-    assert a2c["hyperparams"]["vf_coef"] == 0.7 and "n_epochs" not in a2c["hyperparams"]
+    assert ppo.hyperparams["n_epochs"] == 3 and "vf_coef" not in ppo.hyperparams
+    assert a2c.hyperparams["vf_coef"] == 0.7 and "n_epochs" not in a2c.hyperparams
 
 
 def test_presets_change_size_not_hyperparameters():
     paper = resolve_run_config("ppo", LAVAGAP, 0, "paper")
     quick = resolve_run_config("ppo", LAVAGAP, 0, "quick")
-    differing = {
-        k for k in paper["hyperparams"] if paper["hyperparams"][k] != quick["hyperparams"][k]
-    }
+    differing = {k for k in paper.hyperparams if paper.hyperparams[k] != quick.hyperparams[k]}
     assert differing <= {"n_timesteps"}
-    assert paper["protocol"]["n_episodes"] == 50
-    assert paper["protocol"]["conditions"] == [
+    assert paper.protocol.n_episodes == 50
+    assert paper.protocol.conditions == [
         "clean",
         "T1",
         "T2",
@@ -100,14 +98,11 @@ def test_presets_change_size_not_hyperparameters():
         "T_adv_1",
         "T_adv_2",
     ]
-    assert paper["noise"] == {"uniform_bound": 2.0, "gaussian_std": 0.5}
-    assert (
-        resolve_run_config("ppo", "MiniGrid-LavaCrossingS9N1-v0", 0)["noise"]["uniform_bound"]
-        == 1.5
-    )
+    assert paper.noise.as_dict() == {"uniform_bound": 2.0, "gaussian_std": 0.5}
+    assert resolve_run_config("ppo", "MiniGrid-LavaCrossingS9N1-v0", 0).noise.uniform_bound == 1.5
     bipedal = resolve_run_config("sac", "BipedalWalker-v3", 0)
-    assert bipedal["noise"]["uniform_bound"] == 0.05
-    assert bipedal["protocol"]["conditions"] == ["clean", "T1", "T2"]  # no attack rows (Table 4)
+    assert bipedal.noise.uniform_bound == 0.05
+    assert bipedal.protocol.conditions == ["clean", "T1", "T2"]  # no attack rows (Table 4)
 
 
 def test_sa_ppo_expands_to_the_kappa_grid():
@@ -117,7 +112,7 @@ def test_sa_ppo_expands_to_the_kappa_grid():
         "sa_ppo_k1",
         "sa_ppo_k2",
     ]
-    assert resolve_run_config("sa_ppo_k0.1", LAVAGAP, 0)["method_options"] == {"kappa": 0.1}
+    assert resolve_run_config("sa_ppo_k0.1", LAVAGAP, 0).method_options == {"kappa": 0.1}
 
 
 def test_override_values_are_yaml():

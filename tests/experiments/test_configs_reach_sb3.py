@@ -43,7 +43,7 @@ def test_table6_ppo_minigrid(env_id, expected):
     config, model = _built("ppo", env_id)
     n_envs, steps, gamma, lr, grad_clip, ratio_clip, gae, rollout, epochs, ent = expected
     assert model.n_envs == n_envs
-    assert config["hyperparams"]["n_timesteps"] == steps
+    assert config.hyperparams["n_timesteps"] == steps
     assert model.gamma == gamma
     assert model.learning_rate == lr
     assert model.max_grad_norm == grad_clip
@@ -74,7 +74,7 @@ def test_table3_a2c_minigrid_with_adam(env_id, expected):
     config, model = _built("a2c", env_id)
     n_envs, steps, gamma, lr, grad_clip, gae, rollout, ent, vf = expected
     assert model.n_envs == n_envs
-    assert config["hyperparams"]["n_timesteps"] == steps
+    assert config.hyperparams["n_timesteps"] == steps
     assert (model.gamma, model.learning_rate, model.max_grad_norm) == (gamma, lr, grad_clip)
     assert (model.gae_lambda, model.n_steps, model.ent_coef, model.vf_coef) == (
         gae,
@@ -114,7 +114,7 @@ def test_ppo_continuous_table(env_id, expected, zoo):
     config, model = _built("ppo", env_id)
     n_envs, steps, gamma, lr, grad_clip, ratio_clip, gae, epochs, ent = expected
     assert model.n_envs == n_envs
-    assert config["hyperparams"]["n_timesteps"] == steps
+    assert config.hyperparams["n_timesteps"] == steps
     assert (model.gamma, model.learning_rate, model.max_grad_norm) == (gamma, lr, grad_clip)
     assert (model.clip_range(1.0), model.gae_lambda, model.n_epochs, model.ent_coef) == (
         ratio_clip,
@@ -172,7 +172,7 @@ def test_sac_continuous_table(env_id, expected, zoo):
     normalizer = model.get_env()
     assert isinstance(normalizer, VecNormalize) and normalizer.norm_obs
     assert not normalizer.norm_reward  # the zoo does not normalise SAC; the paper: observations
-    assert config["hyperparams"]["n_timesteps"] == steps
+    assert config.hyperparams["n_timesteps"] == steps
     assert (model.gamma, model.lr_schedule(1.0), model.tau) == (gamma, lr, tau)
     # the zoo decays LunarLander's rate linearly to 0 (lin_7.3e-4); the others are constant
     halfway = lr / 2 if env_id == "LunarLanderContinuous" else lr
@@ -248,5 +248,5 @@ def test_gaussian_kernel_is_half_the_bound_on_continuous_tasks(env_id, bound, st
     """The authors' code's scale on the continuous tasks (docs/design-notes.md); MiniGrid keeps
     the paper's 0.5."""
     config, model = _built("lr_ppo_kg", env_id)
-    assert config["noise"] == {"uniform_bound": bound, "gaussian_std": std}
+    assert config.noise.as_dict() == {"uniform_bound": bound, "gaussian_std": std}
     assert model.robustness.kernel.std == std

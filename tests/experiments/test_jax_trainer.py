@@ -34,9 +34,9 @@ def _sets(overrides: list[str]) -> list[str]:
 
 
 def test_trainer_is_recorded_only_when_jax_and_is_validated():
-    assert "trainer" not in resolve_run_config("ppo", ENV, 0, "quick")["hyperparams"]
+    assert "trainer" not in resolve_run_config("ppo", ENV, 0, "quick").hyperparams
     config = resolve_run_config("ppo", ENV, 0, "quick", ["trainer=jax"])
-    assert config["hyperparams"]["trainer"] == "jax"
+    assert config.hyperparams["trainer"] == "jax"
     with pytest.raises(ValueError, match="'trainer' must be 'sb3' or 'jax', got 'tf'"):
         resolve_run_config("ppo", ENV, 0, "quick", ["trainer=tf"])
 
@@ -77,7 +77,7 @@ def test_sweep_trains_each_cell_once_and_resumes_per_cell(tmp_path, monkeypatch,
     calls: list[list[int]] = []
 
     def fake_train_cell(configs, runs, progress=False):  # noqa: ANN001, ANN202
-        calls.append([config["seed"] for config in configs])
+        calls.append([config.seed for config in configs])
         for config, run in zip(configs, runs, strict=True):
             env = make_train_env(config, None)
             model = build_model(config, env)

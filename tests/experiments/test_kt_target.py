@@ -3,8 +3,9 @@
 import pytest
 
 from lrpg.experiments.methods import get_method
+from lrpg.experiments.paper import NoiseSizes
 
-NOISE = {"uniform_bound": 2.0, "gaussian_std": 0.5}
+NOISE = NoiseSizes(uniform_bound=2.0, gaussian_std=0.5)
 
 
 @pytest.mark.parametrize("name", ["lr_ppo_ku", "lr_ppo_kg", "lr_a2c_ku", "lr_sac_kg"])

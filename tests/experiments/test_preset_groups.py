@@ -45,9 +45,5 @@ def test_continuous_quick_keeps_the_tables_but_the_sizes():
         for env_id in preset["envs"]:
             quick = resolve_run_config(method, env_id, 0, "continuous-quick")
             paper = resolve_run_config(method, env_id, 0, "paper")
-            changed = {
-                k
-                for k in paper["hyperparams"]
-                if quick["hyperparams"][k] != paper["hyperparams"][k]
-            }
+            changed = {k for k in paper.hyperparams if quick.hyperparams[k] != paper.hyperparams[k]}
             assert changed <= {"n_timesteps"}

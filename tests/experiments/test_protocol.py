@@ -33,18 +33,18 @@ def test_evaluate_agent_equals_evaluate_per_condition(tmp_path) -> None:  # noqa
     env.close()
 
     outcome = evaluate_agent(model, config, tmp_path)
-    protocol = config["protocol"]
-    assert list(outcome["conditions"]) == protocol["conditions"]
+    protocol = config.protocol
+    assert list(outcome["conditions"]) == protocol.conditions
     for name in ("clean", "T1", "T2"):
         venv = make_eval_env(config, tmp_path)
         alone = evaluate(
             model,
             venv,
-            perturbation=build_perturbation(name, config["noise"], protocol),
-            n_episodes=protocol["n_episodes"],
-            seed=protocol["episode_seed"],
-            deterministic=protocol["deterministic"],
-            perturbation_seed=protocol["noise_seed"],
+            perturbation=build_perturbation(name, config.noise, protocol),
+            n_episodes=protocol.n_episodes,
+            seed=protocol.episode_seed,
+            deterministic=protocol.deterministic,
+            perturbation_seed=protocol.noise_seed,
         )
         venv.close()
         assert outcome["conditions"][name]["returns"] == [float(r) for r in alone.returns], name
@@ -52,4 +52,4 @@ def test_evaluate_agent_equals_evaluate_per_condition(tmp_path) -> None:  # noqa
     for name in ("T_adv_0.5", "T_adv_1"):
         lengths = np.array(outcome["conditions"][name]["lengths"])
         assert len(lengths) == 5 and (lengths >= 1).all()
-    assert outcome["run"]["env_id"] == ENV and outcome["noise"] == config["noise"]
+    assert outcome["run"]["env_id"] == ENV and outcome["noise"] == config.noise.as_dict()

@@ -95,11 +95,11 @@ def test_plan_runs_one_run_per_tolerance_for_lexicographic_methods():
     ]
     lr = planned["lrpg-SignMatch-v0__lr_ppo_ku-tol0.02__s0"]
     # the preset's options are kept, the tolerance is added and recorded
-    assert lr["method_options"]["lexicographic"] == {"beta1": 0.05, "beta2": 1.0, "tolerance": 0.02}
+    assert lr.method_options["lexicographic"] == {"beta1": 0.05, "beta2": 1.0, "tolerance": 0.02}
     assert run_tolerance(lr) == 0.02
     assert run_tolerance(planned["lrpg-SignMatch-v0__ppo__s0"]) is None
-    assert lr["noise"] == {"uniform_bound": 3.0, "gaussian_std": 1.5}
-    assert lr["protocol"]["conditions"] == ["clean", "T1", "T2"]
+    assert lr.noise.as_dict() == {"uniform_bound": 3.0, "gaussian_std": 1.5}
+    assert lr.protocol.conditions == ["clean", "T1", "T2"]
     assert spec.as_dict()["tolerances"] == [0.3, 0.02]
 
 

@@ -4,6 +4,9 @@
   methods, table columns and layouts (the one place they live).
 * :mod:`~lrpg.experiments.config` -- Tables 3 and 6 and the continuous-control tables
   (``configs/*.yaml``), presets ``paper``/``quick``, overrides, strict validation.
+* :mod:`~lrpg.experiments.run_config` -- the run config, typed (``RunConfig``), and its YAML.
+* :mod:`~lrpg.experiments.sb3_arguments` -- the hyperparameters a config may give, read from
+  the SB3 classes' signatures (schedules, action noise).
 * :mod:`~lrpg.experiments.methods` -- method names -> algorithm classes and robustness settings.
 * :mod:`~lrpg.experiments.rundir` -- atomic run directories with completion markers.
 * :mod:`~lrpg.experiments.train` -- one run: build, train, save, evaluate.

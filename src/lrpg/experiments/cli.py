@@ -163,16 +163,15 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from lrpg.experiments.config import validate_run_config
+    from lrpg.experiments.run_config import RunConfig
     from lrpg.experiments.rundir import TRAINED_MARKER, RunDir
     from lrpg.experiments.train import execute_run
 
     run = RunDir(args.run_dir)
     if run.state not in ("trained", "done"):
         raise ValueError(f"{args.run_dir!r} holds no trained model (state: {run.state})")
-    config = run.read_config()
     try:
-        validate_run_config(config)
+        config = RunConfig.from_dict(run.read_config())
     except ValueError as error:
         raise ValueError(f"{str(run.config_path)!r}: {error}") from None
     problems = run.damaged(TRAINED_MARKER)

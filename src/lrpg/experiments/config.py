@@ -1,6 +1,7 @@
 """Experiment configuration: the paper's tables, presets, overrides and strict validation.
 
-A *run config* is a plain, YAML-serialisable dict that fully describes one run::
+A *run config* fully describes one run: a :class:`~lrpg.experiments.run_config.RunConfig`,
+written to ``config.yaml`` as the plain mapping::
 
     {"method": "lr_ppo_ku", "algo": "ppo", "env_id": "MiniGrid-LavaGapS6-v0", "seed": 0,
      "preset": "quick", "hyperparams": {...}, "method_options": {...}, "noise": {...},
@@ -32,6 +33,7 @@ from lrpg.experiments.protocol import (
     paper_noise,
     validate_conditions,
 )
+from lrpg.experiments.run_config import RunConfig
 from lrpg.experiments.sb3_arguments import check_hyperparam_types
 
 #: the sections of a run config a ``--set`` override may target (bare keys mean hyperparams)
@@ -149,8 +151,11 @@ def validate_hyperparams(hyperparams: Mapping[str, Any], algo: str, where: str) 
             raise ValueError(f"{where}: {key!r} must be >= 1, got {hyperparams[key]!r}")
 
 
-def validate_run_config(config: Mapping[str, Any]) -> None:
-    """Check a resolved run config: names, keys and types (``ValueError`` on the first problem)."""
+def validate_run_config(config: RunConfig | Mapping[str, Any]) -> None:
+    """Check a resolved run config, typed or as YAML: names, keys, types and ranges
+    (``ValueError`` on the first problem)."""
+    if isinstance(config, RunConfig):
+        config = config.as_dict()
     expected = {"method", "algo", "env_id", "seed", "preset", "hyperparams"}
     expected |= {"method_options", "noise", "protocol"}
     missing = expected - set(config)
@@ -425,7 +430,7 @@ def resolve_run_config(
     seed: int,
     preset: str = "paper",
     overrides: Iterable[str] = (),
-) -> dict[str, Any]:
+) -> RunConfig:
     """The full, validated config of one run (see the module docstring for its layout)."""
     from lrpg import __version__
 
@@ -454,7 +459,7 @@ def resolve_run_config(
         "method_options": deep_merge(
             spec.default_options(), chosen.get("method_options", {}).get(spec.base_name, {})
         ),
-        "noise": paper_noise(env_id),
+        "noise": paper_noise(env_id).as_dict(),
         "protocol": deep_merge(DEFAULT_PROTOCOL, chosen.get("protocol", {})),
     }
     _check_section(config["protocol"], PROTOCOL_TYPES, f"preset {preset!r}: protocol")
@@ -465,8 +470,7 @@ def resolve_run_config(
         _set_path(config, path, value)
     if config["protocol"].get("conditions") is None:
         config["protocol"]["conditions"] = paper_conditions(env_id)
-    validate_run_config(config)
-    return config
+    return RunConfig.from_dict(config)  # validated
 
 
 def expand_methods(methods: Iterable[str], sa_ppo_kappas: Sequence[float]) -> list[str]:

@@ -24,11 +24,14 @@ import os
 import random
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 from stable_baselines3.common.callbacks import BaseCallback
+
+if TYPE_CHECKING:
+    from lrpg.experiments.run_config import RunConfig
 
 CURVES_FILE = "curves.csv"
 CURVE_COLUMNS: tuple[str, ...] = ("timesteps", "condition", "mean", "std", "episodes")
@@ -92,13 +95,11 @@ class _FrozenRandomness:
 class CurveEvaluator(BaseCallback):
     """Scores the policy during training (see the module docstring) into ``curves.csv``."""
 
-    def __init__(
-        self, config: Mapping[str, Any], run_path: str | os.PathLike[str], total: int
-    ) -> None:
+    def __init__(self, config: RunConfig, run_path: str | os.PathLike[str], total: int) -> None:
         super().__init__()
         self.config = config
         self.path = Path(run_path) / CURVES_FILE
-        settings = curve_settings(config["protocol"])
+        settings = curve_settings(config.protocol.as_dict())
         fraction = settings["curve_fraction"]
         self.every = max(1, round(fraction * total)) if fraction > 0 else 0
         self.episodes = settings["curve_episodes"]
@@ -129,10 +130,9 @@ class CurveEvaluator(BaseCallback):
         from lrpg.evaluation import evaluate_protocol
         from lrpg.experiments.protocol import build_perturbation
 
-        protocol = self.config["protocol"]
+        protocol = self.config.protocol
         perturbations = {
-            name: build_perturbation(name, self.config["noise"], protocol)
-            for name in self.conditions
+            name: build_perturbation(name, self.config.noise, protocol) for name in self.conditions
         }
         training_mode = self.model.policy.training
         with _FrozenRandomness():
@@ -141,10 +141,10 @@ class CurveEvaluator(BaseCallback):
                 self._eval_env,
                 perturbations,
                 n_episodes=self.episodes,
-                seed=protocol["episode_seed"],
-                deterministic=protocol["deterministic"],
-                envs_per_condition=min(protocol["n_envs"], self.episodes),
-                perturbation_seed=protocol["noise_seed"],
+                seed=protocol.episode_seed,
+                deterministic=protocol.deterministic,
+                envs_per_condition=min(protocol.n_envs, self.episodes),
+                perturbation_seed=protocol.noise_seed,
             )
         self.model.policy.set_training_mode(training_mode)
         steps = int(self.model.num_timesteps)
@@ -168,7 +168,7 @@ class CurveEvaluator(BaseCallback):
         from lrpg.envs import make_vec_env
 
         venv = make_vec_env(
-            self.config["env_id"], n_envs=n_envs, seed=self.config["protocol"]["episode_seed"]
+            self.config.env_id, n_envs=n_envs, seed=self.config.protocol.episode_seed
         )
         training = self.model.get_vec_normalize_env()
         if training is None:

@@ -31,7 +31,7 @@ import csv
 import io
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,7 @@ from lrpg.experiments.jax_checkpoint import (
     write_cell_checkpoints,
 )
 from lrpg.experiments.methods import get_method
+from lrpg.experiments.run_config import RunConfig
 from lrpg.experiments.rundir import (
     PROGRESS_FILE,
     TRAINED_MARKER,
@@ -123,12 +124,7 @@ def run_guarded(
     )
 
 
-def trainer_of(config: Mapping[str, Any]) -> str:
-    """The trainer a run config asks for (``sb3`` unless ``hyperparams.trainer`` says ``jax``)."""
-    return str(config["hyperparams"].get("trainer", "sb3"))
-
-
-def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
+def check_jax_config(config: RunConfig, model: Any = None) -> Any:
     """Refuse a run the JAX trainer cannot train, with a message naming the reason; writes
     nothing. Returns its :class:`lrpg.jax.onpolicy.TrainConfig`.
 
@@ -137,12 +133,12 @@ def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
     :raises ValueError: the method, the environment or a hyperparameter is not supported, or
         JAX is not installed.
     """
-    where = f"--trainer jax: {config['method']} on {config['env_id']}"
-    spec = get_method(config["method"])
+    where = f"--trainer jax: {config.method} on {config.env_id}"
+    spec = get_method(config.method)
     if spec.algo not in ("ppo", "a2c"):
         raise ValueError(
             f"{where}: the JAX trainer trains PPO, A2C, their LRPG variants and SA-PPO, not "
-            f"{spec.algo.upper()} ({config['method']!r}); use --trainer sb3"
+            f"{spec.algo.upper()} ({config.method!r}); use --trainer sb3"
         )
     try:
         import jax  # noqa: F401
@@ -152,19 +148,19 @@ def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
         raise ValueError(
             f"{where}: JAX is not installed; install the extra (pip install 'lrpg[jax]')"
         ) from None
-    if config["env_id"] not in ENV_IDS:
+    if config.env_id not in ENV_IDS:
         raise ValueError(
             f"{where}: the JAX trainer has only the MiniGrid environments {list(ENV_IDS)}, "
-            f"not {config['env_id']!r}; use --trainer sb3"
+            f"not {config.env_id!r}; use --trainer sb3"
         )
-    if config["hyperparams"].get("normalize"):
+    if config.normalize:
         raise ValueError(f"{where}: 'normalize' (VecNormalize) is not supported by the JAX trainer")
     from lrpg.experiments.sb3_arguments import schedule_arguments
 
     for key in schedule_arguments(spec.algo):
-        if isinstance(config["hyperparams"].get(key), str):
+        if isinstance(config.hyperparams.get(key), str):
             raise ValueError(
-                f"{where}: {key!r} is a schedule ({config['hyperparams'][key]!r}); the JAX "
+                f"{where}: {key!r} is a schedule ({config.hyperparams[key]!r}); the JAX "
                 "trainer takes constant values only; use --trainer sb3"
             )
     from lrpg.experiments.train import build_model, make_train_env
@@ -177,7 +173,7 @@ def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
             env = make_train_env(config, None)
             model = build_model(config, env, device="cpu")
         network_of(model)
-        return TrainConfig.from_sb3(model, config["env_id"], config["hyperparams"]["n_timesteps"])
+        return TrainConfig.from_sb3(model, config.env_id, config.n_timesteps)
     except ValueError as error:
         raise ValueError(f"{where}: {error}") from None
     finally:
@@ -185,11 +181,11 @@ def check_jax_config(config: Mapping[str, Any], model: Any = None) -> Any:
             env.close()
 
 
-def _cell_key(config: Mapping[str, Any]) -> str:
+def _cell_key(config: RunConfig) -> str:
     """Runs that differ only in their seed form one cell."""
     import json
 
-    return json.dumps({k: v for k, v in config.items() if k != "seed"}, sort_keys=True)
+    return json.dumps({k: v for k, v in config.as_dict().items() if k != "seed"}, sort_keys=True)
 
 
 def _progress_csv(metrics: Any, index: int, robust: bool, sa_kappa: float | None = None) -> str:
@@ -237,7 +233,7 @@ def _cell_text(value: Any) -> str:
 
 
 def train_cell(
-    configs: Sequence[Mapping[str, Any]], runs: Sequence[RunDir], progress: bool = False
+    configs: Sequence[RunConfig], runs: Sequence[RunDir], progress: bool = False
 ) -> list[dict[str, Any]]:
     """Train the runs of one cell (configs equal but for the seed) in one compiled program and
     write each run's ``model.zip``, ``training_state.json`` and ``progress.csv`` (atomically).
@@ -259,7 +255,7 @@ def train_cell(
         raise ValueError("train_cell needs one run directory per config, at least one")
     if len({_cell_key(c) for c in configs}) != 1:
         raise ValueError("train_cell: the configs of a cell may differ only in their seed")
-    seeds = [int(c["seed"]) for c in configs]
+    seeds = [c.seed for c in configs]
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"train_cell: repeated seeds {seeds}")
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -359,13 +355,13 @@ def _bar(total: int, progress: bool, desc: str) -> Any:
     return tqdm(total=total, desc=desc, unit="step", disable=not progress)
 
 
-def train_jax(config: Mapping[str, Any], run: RunDir, progress: bool = False) -> dict[str, Any]:
+def train_jax(config: RunConfig, run: RunDir, progress: bool = False) -> dict[str, Any]:
     """One run trained by the JAX trainer (a cell of one seed); what ``train`` returns."""
     return train_cell([config], [run], progress=progress)[0]
 
 
 def train_sweep_cells(
-    planned: Sequence[tuple[Path, Mapping[str, Any]]], progress: bool = False
+    planned: Sequence[tuple[Path, RunConfig]], progress: bool = False
 ) -> dict[str, dict[str, Any]]:
     """Train every cell of a sweep's ``--trainer jax`` runs that has an untrained run.
 
@@ -380,9 +376,9 @@ def train_sweep_cells(
     from lrpg.experiments.checkpoint import remove_checkpoints
     from lrpg.experiments.train import trained_files
 
-    cells: dict[str, list[tuple[RunDir, Mapping[str, Any]]]] = {}
+    cells: dict[str, list[tuple[RunDir, RunConfig]]] = {}
     for path, config in planned:
-        if trainer_of(config) != "jax":
+        if config.trainer != "jax":
             continue
         run = RunDir(path)
         state = run.state
@@ -426,5 +422,4 @@ __all__ = [
     "train_cell",
     "train_jax",
     "train_sweep_cells",
-    "trainer_of",
 ]

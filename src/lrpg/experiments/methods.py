@@ -39,6 +39,7 @@ from lrpg.experiments.paper import (  # noqa: F401  (TABLE_COLUMNS: re-exported)
     SA_PPO_COLUMN,
     SA_PPO_LABELS,
     TABLE_COLUMNS,
+    NoiseSizes,
     perturbation,
 )
 
@@ -165,9 +166,7 @@ class MethodSpec:
         if "kappa" in options:
             check_number(f"method_options.kappa of {self.name!r}", options["kappa"], NONNEGATIVE)
 
-    def algorithm_kwargs(
-        self, options: Mapping[str, Any], noise: Mapping[str, float]
-    ) -> dict[str, Any]:
+    def algorithm_kwargs(self, options: Mapping[str, Any], noise: NoiseSizes) -> dict[str, Any]:
         """Constructor arguments the method adds to SB3's (``robustness=``, ``kappa=`` ...)."""
         kwargs: dict[str, Any] = {}
         if self.robustness is not None:

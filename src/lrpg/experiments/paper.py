@@ -138,10 +138,23 @@ def kernel_sizes(env_id: str) -> tuple[float, float]:
     return PAPER_UNIFORM_BOUNDS[family], CONTINUOUS_GAUSSIAN_STD.get(family, PAPER_GAUSSIAN_STD)
 
 
-def paper_noise(env_id: str) -> dict[str, float]:
-    """The kernel sizes of ``env_id`` as a run config's ``noise`` section."""
+@dataclass(frozen=True)
+class NoiseSizes:
+    """The sizes of a run's noise kernels (a run config's ``noise`` section): the uniform bound
+    ``b`` of T~^u / T1 and the standard deviation of T~^g / T2."""
+
+    uniform_bound: float
+    gaussian_std: float
+
+    def as_dict(self) -> dict[str, float]:
+        """The ``noise`` section as YAML holds it."""
+        return {"uniform_bound": self.uniform_bound, "gaussian_std": self.gaussian_std}
+
+
+def paper_noise(env_id: str) -> NoiseSizes:
+    """The kernel sizes of ``env_id`` (:func:`kernel_sizes`)."""
     bound, std = kernel_sizes(env_id)
-    return {"uniform_bound": bound, "gaussian_std": std}
+    return NoiseSizes(uniform_bound=bound, gaussian_std=std)
 
 
 def sappo_attack_eps(env_id: str) -> float:
@@ -221,11 +234,9 @@ def paper_conditions(env_id: str, adversarial: bool | None = None) -> list[str]:
     return names
 
 
-def perturbation(
-    name: str, noise: Mapping[str, float], attack: Mapping[str, Any] | None = None
-) -> Any:
+def perturbation(name: str, noise: NoiseSizes, attack: Mapping[str, Any] | None = None) -> Any:
     """The :class:`~lrpg.disturbances.Perturbation` of a condition: ``clean`` -> None, ``T1`` ->
-    ``UniformNoise(noise["uniform_bound"])``, ``T2`` -> ``GaussianNoise(noise["gaussian_std"])``,
+    ``UniformNoise(noise.uniform_bound)``, ``T2`` -> ``GaussianNoise(noise.gaussian_std)``,
     ``T_adv_<eps>`` -> ``KLAttack(eps, **attack)``. The one place a condition name becomes a
     disturbance."""
     from lrpg.disturbances import GaussianNoise, KLAttack, UniformNoise
@@ -233,9 +244,9 @@ def perturbation(
     if name == "clean":
         return None
     if name == "T1":
-        return UniformNoise(noise["uniform_bound"])
+        return UniformNoise(noise.uniform_bound)
     if name == "T2":
-        return GaussianNoise(noise["gaussian_std"])
+        return GaussianNoise(noise.gaussian_std)
     return KLAttack(attack_eps(name), **dict(attack or {}))
 
 

@@ -42,9 +42,12 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
+
+if TYPE_CHECKING:
+    from lrpg.experiments.run_config import RunConfig
 
 CONFIG_FILE = "config.yaml"
 MODEL_FILE = "model.zip"
@@ -146,6 +149,13 @@ def atomic_save(path: str | os.PathLike[str], save: Callable[[Path], None]) -> N
 def read_yaml(path: str | os.PathLike[str]) -> Any:
     """Load a YAML file."""
     return yaml.safe_load(Path(path).read_text())
+
+
+def config_record(config: RunConfig | Mapping[str, Any]) -> dict[str, Any]:
+    """A run config as ``config.yaml`` holds it (a :class:`RunConfig` or its mapping)."""
+    from lrpg.experiments.run_config import RunConfig
+
+    return config.as_dict() if isinstance(config, RunConfig) else dict(config)
 
 
 class RunDir:
@@ -369,7 +379,7 @@ class RunDir:
                 f"{str(self.lock_path)!r} (now held by {holder}); stopping without writing"
             )
 
-    def claim(self, config: Mapping[str, Any], verify_model: bool = True) -> str:
+    def claim(self, config: RunConfig | Mapping[str, Any], verify_model: bool = True) -> str:
         """Prepare the directory for ``config`` and return the state to resume from.
 
         * ``done`` or ``trained`` with the same config: resume from there;
@@ -385,13 +395,14 @@ class RunDir:
         What was repaired is listed in :attr:`notes`.
         """
         self.notes: list[str] = []
+        record = config_record(config)
         state = self.state
         if state in ("done", "trained", "partial") and self.config_path.exists():
             stored = self.read_config()
-            if stored != dict(config):
+            if stored != record:
                 raise ValueError(
                     f"run directory {str(self.path)!r} holds a run with a different config "
-                    f"(differing keys: {sorted(diff_keys(stored, config))}); refusing to reuse "
+                    f"(differing keys: {sorted(diff_keys(stored, record))}); refusing to reuse "
                     "it. Use another output directory."
                 )
         if state in ("done", "trained", "partial"):
@@ -411,7 +422,7 @@ class RunDir:
             state = "new"
         if state == "new":
             self.path.mkdir(parents=True, exist_ok=True)
-            atomic_write_yaml(self.config_path, dict(config))
+            atomic_write_yaml(self.config_path, record)
         return state
 
     def _has_checkpoint(self) -> bool:

@@ -30,6 +30,7 @@ from lrpg.experiments.config import (
     resolve_run_config,
     validate_sweep,
 )
+from lrpg.experiments.run_config import RunConfig
 from lrpg.experiments.rundir import RunDir, atomic_write_yaml, diff_keys, read_yaml
 from lrpg.experiments.tolerances import (
     check_no_tolerance_override,
@@ -134,7 +135,7 @@ def run_name(method: str, env_id: str, seed: int) -> str:
     return f"{env_id.replace('/', '-')}__{method}__s{seed}"
 
 
-def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
+def plan_runs(spec: SweepSpec) -> list[tuple[str, RunConfig]]:
     """``(run name, resolved run config)`` for every run of a resolved spec; all configs are
     validated here, before anything is written, and each (method, environment) is built once
     as a dry run (:func:`~lrpg.experiments.train.check_buildable`)."""
@@ -151,15 +152,15 @@ def plan_runs(spec: SweepSpec) -> list[tuple[str, dict[str, Any]]]:
     ]
     built: set[tuple[str, str]] = set()
     for _, config in planned:
-        if (config["method"], config["env_id"]) not in built:  # seeds build alike
+        if (config.method, config.env_id) not in built:  # seeds build alike
             check_buildable(config)
-            built.add((config["method"], config["env_id"]))
+            built.add((config.method, config.env_id))
     return planned
 
 
 def _resolve_variant(
     method: str, env_id: str, seed: int, spec: SweepSpec, tolerance: float | None
-) -> dict[str, Any]:
+) -> RunConfig:
     """The run config of one run; with ``tolerance``, its lexicographic tolerance set."""
     config = resolve_run_config(method, env_id, seed, spec.preset, spec.overrides)
     return config if tolerance is None else with_tolerance(config, tolerance)
@@ -167,7 +168,7 @@ def _resolve_variant(
 
 def prepare_sweep_dir(
     out: str | os.PathLike[str], spec: SweepSpec, allow_changes: bool = False
-) -> list[tuple[Path, dict[str, Any]]]:
+) -> list[tuple[Path, RunConfig]]:
     """Validate the whole sweep, check ``out`` against it, write ``sweep.yaml``, return the runs.
 
     :raises ValueError: a bad config (nothing written), or ``out`` holds a different sweep and
@@ -197,11 +198,11 @@ def prepare_sweep_dir(
     planned = [(out / name, config) for name, config in runs]
     for path, config in planned:
         run = RunDir(path)
-        if run.config_path.exists() and run.read_config() != config:
+        if run.config_path.exists() and run.read_config() != config.as_dict():
             if not allow_changes:
                 raise ValueError(
                     f"run {str(path)!r} holds a different config "
-                    f"(differing: {sorted(diff_keys(run.read_config(), config))}); refusing to "
+                    f"(differing: {sorted(diff_keys(run.read_config(), config.as_dict()))}); refusing to "
                     "reuse it. Pass --allow-changes to move it to _superseded/."
                 )
             run.archive(out / SUPERSEDED_DIR)
@@ -217,7 +218,7 @@ def _archive_sweep_file(out: Path) -> None:
     os.replace(out / SWEEP_FILE, out / f"sweep.{counter}.yaml")
 
 
-def _run_job(config: Mapping[str, Any], path: str, progress: bool) -> dict[str, Any]:
+def _run_job(config: RunConfig | Mapping[str, Any], path: str, progress: bool) -> dict[str, Any]:
     """A worker's job: one run, errors returned (not raised) so the sweep can go on."""
     import torch
 
@@ -258,7 +259,7 @@ def run_sweep(
         raise ValueError(f"workers must be >= 1, got {workers!r}")
     planned = prepare_sweep_dir(out, spec, allow_changes=allow_changes)
     failed_cells: dict[str, dict[str, Any]] = {}
-    if any(config["hyperparams"].get("trainer") == "jax" for _, config in planned):
+    if any(config.trainer == "jax" for _, config in planned):
         from lrpg.experiments.jax_trainer import train_sweep_cells
 
         # --trainer jax: each cell's seeds train together here; the backend only evaluates them
@@ -277,7 +278,7 @@ def run_sweep(
     ]
     runner = _run_ray if backend == "ray" else _run_local
     training = [
-        (path, config["hyperparams"]["n_timesteps"])
+        (path, config.n_timesteps)
         for path, config in pending
         if RunDir(path).state in ("new", "partial")
     ]
@@ -313,7 +314,7 @@ def _bar(total: int, initial: int, progress: bool) -> Any:
 
 
 def _run_local(
-    pending: Sequence[tuple[str, Mapping[str, Any]]],
+    pending: Sequence[tuple[str, RunConfig]],
     workers: int | None,
     address: str | None,
     progress: bool,
@@ -370,7 +371,7 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
 
 
 def _run_ray(
-    pending: Sequence[tuple[str, Mapping[str, Any]]],
+    pending: Sequence[tuple[str, RunConfig]],
     workers: int | None,
     address: str | None,
     progress: bool,
@@ -392,7 +393,8 @@ def _run_ray(
     bar = _bar(total, done, progress)
     try:
         remote_job = ray.remote(num_cpus=1)(_run_job)
-        refs = [remote_job.remote(dict(config), path, False) for path, config in pending]
+        # plain data crosses to the cluster's workers (execute_run types it again)
+        refs = [remote_job.remote(config.as_dict(), path, False) for path, config in pending]
         try:
             while refs:
                 ready, refs = ray.wait(refs, num_returns=1)

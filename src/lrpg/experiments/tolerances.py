@@ -16,12 +16,12 @@ directory and in the report, so that runs with different tolerances are never po
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from lrpg.experiments.methods import get_method
+from lrpg.experiments.run_config import RunConfig
 
 #: where a run config holds the tolerance of the lexicographic constraint
 TOLERANCE_PATH: tuple[str, ...] = ("method_options", "lexicographic", "tolerance")
@@ -91,23 +91,22 @@ def run_variants(method: str, tolerances: Sequence[float]) -> list[tuple[str, fl
     return [(variant_name(method, t), float(t)) for t in tolerances]
 
 
-def with_tolerance(config: Mapping[str, Any], tolerance: float) -> dict[str, Any]:
+def with_tolerance(config: RunConfig, tolerance: float) -> RunConfig:
     """A copy of a resolved run config with ``method_options.lexicographic.tolerance`` set,
-    validated again (:func:`~lrpg.experiments.config.validate_run_config`)."""
-    from lrpg.experiments.config import validate_run_config
-
-    if not takes_tolerance(config["method"]):
-        raise ValueError(f"method {config['method']!r} has no lexicographic tolerance")
-    updated = copy.deepcopy(dict(config))
-    updated["method_options"].setdefault("lexicographic", {})["tolerance"] = float(tolerance)
-    validate_run_config(updated)
+    validated again."""
+    if not takes_tolerance(config.method):
+        raise ValueError(f"method {config.method!r} has no lexicographic tolerance")
+    updated = config.copy()
+    updated.method_options.setdefault("lexicographic", {})["tolerance"] = float(tolerance)
+    updated.validate()
     return updated
 
 
-def run_tolerance(config: Mapping[str, Any]) -> float | None:
-    """The tolerance a run config sets explicitly (``method_options.lexicographic.tolerance``),
-    or ``None`` (no lexicographic constraint, or the algorithm's default tolerance)."""
-    node: Any = config
+def run_tolerance(config: RunConfig | Mapping[str, Any]) -> float | None:
+    """The tolerance a run config (typed, or a ``config.yaml`` as read) sets explicitly
+    (``method_options.lexicographic.tolerance``), or ``None`` (no lexicographic constraint, or
+    the algorithm's default tolerance)."""
+    node: Any = config.as_dict() if isinstance(config, RunConfig) else config
     for key in TOLERANCE_PATH:
         if not isinstance(node, Mapping) or key not in node:
             return None

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from lrpg.experiments.methods import get_method
+from lrpg.experiments.run_config import RunConfig, as_run_config
 from lrpg.experiments.rundir import (
     DONE_MARKER,
     EVALUATION_FILE,
@@ -63,21 +64,21 @@ def policy_kwargs_from_config(policy_kwargs: Mapping[str, Any]) -> dict[str, Any
     return resolved
 
 
-def sb3_kwargs(config: Mapping[str, Any], action_space: Any = None) -> dict[str, Any]:
+def sb3_kwargs(config: RunConfig, action_space: Any = None) -> dict[str, Any]:
     """The SB3 constructor keyword arguments of a run config (without env and policy): the run's
     own keys dropped, class names, ``"lin_<x>"`` schedules and ``action_noise`` built
     (:func:`lrpg.experiments.sb3_arguments.constructor_kwargs`; ``action_noise`` needs the
     environment's ``action_space``)."""
     from lrpg.experiments.sb3_arguments import constructor_kwargs
 
-    hyperparams = {k: v for k, v in config["hyperparams"].items() if k != "policy"}
-    kwargs = constructor_kwargs(hyperparams, config["algo"], action_space)
+    hyperparams = {k: v for k, v in config.hyperparams.items() if k != "policy"}
+    kwargs = constructor_kwargs(hyperparams, config.algo, action_space)
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = policy_kwargs_from_config(kwargs["policy_kwargs"])
     return kwargs
 
 
-def make_train_env(config: Mapping[str, Any], run_path: str | os.PathLike[str] | None) -> Any:
+def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -> Any:
     """The training environment: ``n_envs`` copies seeded from the run's seed, with Monitor
     CSVs under ``monitor/`` and VecNormalize when the config asks for it.
 
@@ -89,26 +90,22 @@ def make_train_env(config: Mapping[str, Any], run_path: str | os.PathLike[str] |
 
     from lrpg.envs import make_vec_env
 
-    hyperparams = config["hyperparams"]
     monitor_dir = None if run_path is None else str(Path(run_path) / MONITOR_DIR)
     venv = VecCheckNan(
         make_vec_env(
-            config["env_id"],
-            n_envs=hyperparams.get("n_envs", 1),
-            seed=config["seed"],
-            monitor_dir=monitor_dir,
+            config.env_id, n_envs=config.n_envs, seed=config.seed, monitor_dir=monitor_dir
         ),
         raise_exception=True,
         check_inf=True,
     )
-    normalize = hyperparams.get("normalize", False)
+    normalize = config.normalize
     if normalize:
         venv = VecNormalize(venv, **(normalize if isinstance(normalize, dict) else {}))
     return venv
 
 
 def build_model(
-    config: Mapping[str, Any],
+    config: RunConfig,
     env: Any,
     tensorboard_log: str | None = None,
     verbose: int = 0,
@@ -117,21 +114,21 @@ def build_model(
     """Instantiate the run's algorithm on ``env`` (the table's hyperparameters, the method's
     robustness settings, the run's seed) on ``device`` (default: ``hyperparams.device`` or
     ``cpu``)."""
-    spec = get_method(config["method"])
+    spec = get_method(config.method)
     cls = spec.algorithm_class()
     return cls(
-        config["hyperparams"].get("policy", "MlpPolicy"),
+        config.policy,
         env,
-        seed=config["seed"],
+        seed=config.seed,
         verbose=verbose,
         tensorboard_log=tensorboard_log,
-        device=device or config["hyperparams"].get("device", "cpu"),
+        device=device or config.device,
         **sb3_kwargs(config, env.action_space),
-        **spec.algorithm_kwargs(config["method_options"], config["noise"]),
+        **spec.algorithm_kwargs(config.method_options, config.noise),
     )
 
 
-def check_buildable(config: Mapping[str, Any]) -> None:
+def check_buildable(config: RunConfig | Mapping[str, Any]) -> None:
     """Validate ``config`` and build everything a run builds from it, writing nothing: the
     algorithm on its training environment, the optimizer's arguments, the evaluation kernels
     and attacks. A value only SB3 or torch would refuse is refused here, before a run directory
@@ -143,12 +140,13 @@ def check_buildable(config: Mapping[str, Any]) -> None:
 
     import torch
 
-    from lrpg.experiments.config import validate_run_config
     from lrpg.experiments.protocol import build_perturbation
 
-    validate_run_config(config)
-    where = f"{config['method']} on {config['env_id']}"
-    policy_kwargs = policy_kwargs_from_config(config["hyperparams"].get("policy_kwargs", {}))
+    if isinstance(config, RunConfig):
+        config.validate()  # it may have been changed in place
+    config = as_run_config(config)
+    where = f"{config.method} on {config.env_id}"
+    policy_kwargs = policy_kwargs_from_config(config.hyperparams.get("policy_kwargs", {}))
     optimizer = policy_kwargs.get("optimizer_class", torch.optim.Adam)
     accepted = set(inspect.signature(optimizer.__init__).parameters) - {"self", "params"}
     unknown = set(policy_kwargs.get("optimizer_kwargs", {})) - accepted
@@ -157,12 +155,11 @@ def check_buildable(config: Mapping[str, Any]) -> None:
             f"{where}: policy_kwargs.optimizer_kwargs: {sorted(unknown)} are not arguments of "
             f"{optimizer.__name__}; expected a subset of {sorted(accepted)}"
         )
-    device = config["hyperparams"].get("device", "cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"{where}: 'device' is {device!r} but torch sees no CUDA device")
-    for name in config["protocol"]["conditions"]:
+    if config.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"{where}: 'device' is {config.device!r} but torch sees no CUDA device")
+    for name in config.protocol.conditions:
         try:
-            build_perturbation(name, config["noise"], config["protocol"])
+            build_perturbation(name, config.noise, config.protocol)
         except (TypeError, ValueError) as error:
             raise ValueError(f"{where}: protocol.conditions: {name!r}: {error}") from None
     env = make_train_env(config, None)
@@ -175,20 +172,20 @@ def check_buildable(config: Mapping[str, Any]) -> None:
         ) from None
     finally:
         env.close()
-    if config["hyperparams"].get("trainer") == "jax":
+    if config.trainer == "jax":
         from lrpg.experiments.jax_trainer import check_jax_config
 
         check_jax_config(config, model)
 
 
-def trained_files(config: Mapping[str, Any]) -> tuple[str, ...]:
+def trained_files(config: RunConfig) -> tuple[str, ...]:
     """The files :func:`train` writes and the ``TRAINED`` marker vouches for."""
     files = (MODEL_FILE, TRAINING_STATE_FILE)
-    return (*files, VECNORMALIZE_FILE) if config["hyperparams"].get("normalize") else files
+    return (*files, VECNORMALIZE_FILE) if config.normalize else files
 
 
 def train(
-    config: Mapping[str, Any], run: RunDir, progress: bool = False, resume: bool = False
+    config: RunConfig, run: RunDir, progress: bool = False, resume: bool = False
 ) -> dict[str, Any]:
     """Train the run's agent and save model.zip, training_state.json (+ vecnormalize.npz)
     atomically.
@@ -204,7 +201,7 @@ def train(
         "checkpoints": the steps checkpointed}`` (times of this process only; with one torch
         thread the CPU time is what the run takes on an idle core).
     """
-    if config["hyperparams"].get("trainer") == "jax":  # same files, written by the JAX loop
+    if config.trainer == "jax":  # same files, written by the JAX loop
         from lrpg.experiments.jax_trainer import train_jax
 
         return train_jax(config, run, progress=progress)
@@ -222,8 +219,7 @@ def train(
     from lrpg.experiments.progress import STEPS_FILE, StepsReporter
 
     torch.set_num_threads(1)
-    hyperparams = config["hyperparams"]
-    total = hyperparams["n_timesteps"]
+    total = config.n_timesteps
     env = make_train_env(config, run.path)
     try:
         model = build_model(config, env)
@@ -241,13 +237,13 @@ def train(
             checkpoint = latest_checkpoint(run.path)
             if checkpoint is None:
                 raise ValueError(f"run {str(run.path)!r} holds no complete checkpoint to resume")
-            resumed_at = load_checkpoint(model, checkpoint, config["seed"])
+            resumed_at = load_checkpoint(model, checkpoint, config.seed)
             restore_logs(checkpoint, run.path, model)
         checkpointer = Checkpointer(
             model,
             run.path,
             total,
-            hyperparams.get("checkpoint_fraction", DEFAULT_CHECKPOINT_FRACTION),
+            config.hyperparams.get("checkpoint_fraction", DEFAULT_CHECKPOINT_FRACTION),
             before_write=run.check_lock,
         )
         checkpointer.install()
@@ -273,7 +269,7 @@ def train(
 
         atomic_save(run.model_path, lambda path: model.save(path))
         write_training_state(model, run.training_state_path)
-        if hyperparams.get("normalize"):
+        if config.normalize:
             save_vecnormalize(model.get_vec_normalize_env(), run.vecnormalize_path)
         model.logger.close()
     finally:
@@ -281,7 +277,7 @@ def train(
     return elapsed
 
 
-def load_model(config: Mapping[str, Any], run: RunDir, trust: bool = False) -> Any:
+def load_model(config: RunConfig, run: RunDir, trust: bool = False) -> Any:
     """A run's trained model (on CPU), read back without unpickling anything.
 
     The model is built from ``config`` (validated by the caller) on a fresh environment, its
@@ -295,12 +291,12 @@ def load_model(config: Mapping[str, Any], run: RunDir, trust: bool = False) -> A
     :raises ValueError: naming the file that cannot be read or does not fit the config.
     """
     if trust:
-        cls = get_method(config["method"]).algorithm_class()
+        cls = get_method(config.method).algorithm_class()
         return cls.load(str(run.model_path), device="cpu")
     from lrpg.envs import make_vec_env
     from lrpg.experiments.artifacts import load_weights, read_training_state
 
-    env = make_vec_env(config["env_id"], n_envs=1, seed=config["seed"])
+    env = make_vec_env(config.env_id, n_envs=1, seed=config.seed)
     try:
         model = build_model(config, env, device="cpu")  # evaluation on the CPU, where trained
     finally:
@@ -311,7 +307,7 @@ def load_model(config: Mapping[str, Any], run: RunDir, trust: bool = False) -> A
 
 
 def execute_run(
-    config: Mapping[str, Any],
+    config: RunConfig | Mapping[str, Any],
     run_path: str | os.PathLike[str],
     progress: bool = False,
     trust: bool = False,
@@ -322,6 +318,7 @@ def execute_run(
     the ``DONE`` marker is written last. Nothing is unpickled unless ``trust`` (see
     :func:`load_model`).
     """
+    config = as_run_config(config)
     run = RunDir(run_path)
     if run.state == "new":
         check_buildable(config)  # before the run directory exists
@@ -330,7 +327,7 @@ def execute_run(
 
 
 def _execute_locked(
-    config: Mapping[str, Any], run: RunDir, progress: bool, trust: bool = False
+    config: RunConfig, run: RunDir, progress: bool, trust: bool = False
 ) -> dict[str, Any]:
     from lrpg.experiments.protocol import evaluate_agent
 
