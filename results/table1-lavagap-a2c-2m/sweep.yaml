@@ -3,6 +3,7 @@ envs:
 methods:
 - a2c
 - lr_a2c_ku
+- lr_a2c_kg
 overrides:
 - trainer=jax
 preset: paper
