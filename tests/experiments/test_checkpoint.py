@@ -95,6 +95,12 @@ CASES = [
         id="lr-ppo-gsde-vecnormalize",
     ),
     pytest.param(
+        "ppo",
+        "LunarLanderContinuous",
+        ["ppo:n_steps=64", "protocol.curve_conditions=[clean]", "protocol.curve_episodes=1"],
+        id="ppo-box2d-replayed",
+    ),
+    pytest.param(
         "lr_a2c_kd",
         "MiniGrid-LavaGapS6-v0",
         ["a2c:n_steps=16"],

@@ -23,11 +23,14 @@ the uninterrupted run takes, provided everything below is restored:
 Nothing is unpickled. The environment snapshot is a JSON tree of numbers, strings, lists, dicts,
 numpy arrays (dtype and bytes), numpy generators (their ``bit_generator.state``) and objects of
 an allow-list of plain-data classes (MiniGrid's grid and world objects, SB3's
-``RunningMeanStd``), rebuilt with ``cls.__new__`` and their attributes; any other object
-(LunarLander's Box2D world) makes that environment's snapshot impossible. Such a run still
-checkpoints and resumes, but its environments are reset at the resume (seeded from the run's seed
-and the step count): the continuation is a correct run, not the uninterrupted one, and
-``state.json`` says so (``envs_restored: false``).
+``RunningMeanStd``), rebuilt with ``cls.__new__`` and their attributes. A simulator holding any
+other object (LunarLander's and BipedalWalker's Box2D worlds) is rebuilt instead by replaying
+its current episode: the training environments carry an
+:class:`~lrpg.experiments.replay.EpisodeReplay` that records how the episode was reset and the
+actions since, and the resume resets a fresh copy the same way and takes the same actions. Only
+an environment with neither (not built by the experiments) is reset at the resume (seeded from
+the run's seed and the step count): the continuation is then a correct run, not the
+uninterrupted one, and ``state.json`` says so (``envs_restored: false``).
 
 The ``CHECKPOINT`` marker is written last and records the SHA-256 of every file; a checkpoint
 whose files do not match it is ignored (the run then starts afresh, as before checkpoints
@@ -52,6 +55,7 @@ from typing import Any
 import numpy as np
 
 from lrpg.experiments.artifacts import apply_training_state, file_digest, training_state
+from lrpg.experiments.replay import replay_layer
 
 CHECKPOINT_DIR = "checkpoint"
 CHECKPOINT_MARKER = "CHECKPOINT"
@@ -274,9 +278,9 @@ def snapshot_vec_env(venv: Any) -> dict[str, Any]:
     envs: list[Any] = []
     reasons: list[str | None] = []
     for i, env in enumerate(layers[-1].envs):
-        memo: dict[int, int] = {}
         chain = _chain(env)
         try:
+            memo: dict[int, int] = {}
             envs.append(
                 {
                     "classes": _names(chain),
@@ -285,8 +289,22 @@ def snapshot_vec_env(venv: Any) -> dict[str, Any]:
             )
             reasons.append(None)
         except NotSnapshotable as error:
-            envs.append(None)
-            reasons.append(str(error))
+            replay = replay_layer(chain)
+            if replay is None:
+                envs.append(None)
+                reasons.append(str(error))
+                continue
+            # the wrappers down to the EpisodeReplay as data; below it, rebuilt by replaying
+            memo = {}
+            outer = chain[: replay + 1]
+            envs.append(
+                {
+                    "classes": _names(chain),
+                    "layers": [_layer_state(layer, f"envs[{i}]", memo) for layer in outer],
+                    "replayed": True,
+                }
+            )
+            reasons.append(None)
     return {"vec_classes": _names(layers), "vec": vec, "envs": envs, "not_restored": reasons}
 
 
@@ -317,8 +335,12 @@ def restore_vec_env(venv: Any, snapshot: Mapping[str, Any], where: str) -> bool:
                 f"{_names(chain)}"
             )
         memo: dict[int, Any] = {}
-        for layer, state in zip(chain, stored["layers"], strict=True):
+        replayed = stored.get("replayed", False)
+        outer = chain[: len(stored["layers"])] if replayed else chain
+        for layer, state in zip(outer, stored["layers"], strict=True):
             vars(layer).update({key: decode(value, memo) for key, value in state.items()})
+        if replayed:
+            outer[-1].replay()
     return complete
 
 

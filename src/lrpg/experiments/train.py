@@ -80,7 +80,8 @@ def sb3_kwargs(config: RunConfig, action_space: Any = None) -> dict[str, Any]:
 
 def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -> Any:
     """The training environment: ``n_envs`` copies seeded from the run's seed, with Monitor
-    CSVs under ``monitor/`` and VecNormalize when the config asks for it.
+    CSVs under ``monitor/`` and VecNormalize when the config asks for it; each copy records its
+    current episode (:class:`~lrpg.experiments.replay.EpisodeReplay`) for the checkpoints.
 
     The environments' own observations pass SB3's ``VecCheckNan`` (below VecNormalize, whose
     clipping would hide an infinity): a NaN or infinite observation stops training with an
@@ -89,11 +90,16 @@ def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -
     from stable_baselines3.common.vec_env import VecCheckNan, VecNormalize
 
     from lrpg.envs import make_vec_env
+    from lrpg.experiments.replay import EpisodeReplay
 
     monitor_dir = None if run_path is None else str(Path(run_path) / MONITOR_DIR)
     venv = VecCheckNan(
         make_vec_env(
-            config.env_id, n_envs=config.n_envs, seed=config.seed, monitor_dir=monitor_dir
+            config.env_id,
+            n_envs=config.n_envs,
+            seed=config.seed,
+            monitor_dir=monitor_dir,
+            wrapper=EpisodeReplay,  # a checkpoint can rebuild a Box2D episode by replaying it
         ),
         raise_exception=True,
         check_inf=True,
