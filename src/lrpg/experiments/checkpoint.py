@@ -27,7 +27,11 @@ an allow-list of plain-data classes (MiniGrid's grid and world objects, SB3's
 other object (LunarLander's and BipedalWalker's Box2D worlds) is rebuilt instead by replaying
 its current episode: the training environments carry an
 :class:`~lrpg.experiments.replay.EpisodeReplay` that records how the episode was reset and the
-actions since, and the resume resets a fresh copy the same way and takes the same actions. Only
+actions since, and the resume resets a fresh copy the same way and takes the same actions
+(exact where the simulator rebuilds its whole state at each reset, as LunarLander does;
+BipedalWalker keeps one Box2D world across episodes, so after its first episode the replayed
+copy starts alike and drifts apart at float level; ``state.json`` lists the replayed
+simulators as ``envs_replayed``). Only
 an environment with neither (not built by the experiments) is reset at the resume (seeded from
 the run's seed and the step count): the continuation is then a correct run, not the
 uninterrupted one, and ``state.json`` says so (``envs_restored: false``).
@@ -484,6 +488,11 @@ def write_checkpoint(model: Any, run_path: str | os.PathLike[str]) -> Path:
         "logs": logs,
         "envs_restored": all(env is not None for env in env_snapshot["envs"]),
         "envs_not_restored_because": sorted({r for r in env_snapshot["not_restored"] if r}),
+        # simulators rebuilt by replaying their episode (exact where the simulator rebuilds its
+        # whole state at each reset, as LunarLander does; see lrpg.experiments.replay)
+        "envs_replayed": sorted(
+            {env["classes"][-1] for env in env_snapshot["envs"] if env and env.get("replayed")}
+        ),
     }
     atomic_write_json(tmp / CHECKPOINT_STATE, state)
     files = [CHECKPOINT_MODEL, CHECKPOINT_ARRAYS, CHECKPOINT_ENVS, CHECKPOINT_STATE]

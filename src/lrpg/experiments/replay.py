@@ -9,6 +9,14 @@ resetting a fresh copy the same way and stepping it through the same actions put
 where the checkpointed one was (bodies, contacts, terrain and the environment's generator
 alike). :class:`EpisodeReplay` keeps that record as plain data; replaying costs at most one
 episode of simulator steps per environment, once, at the resume.
+
+Exact where the simulator rebuilds its whole state at each reset: LunarLander creates a new
+Box2D world per episode (tested bit for bit). BipedalWalker keeps one world for the
+environment's life, and the world's internal bookkeeping (its broad-phase tree, the order of its
+contacts) carries over from earlier episodes; only its first episode replays exactly, later ones
+start alike and drift apart at float level, a valid continuation but not the uninterrupted run.
+Replaying every episode since the environment was made would be exact there, at the cost of a
+record that grows with the run.
 """
 
 from __future__ import annotations
