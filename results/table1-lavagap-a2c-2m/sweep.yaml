@@ -4,6 +4,7 @@ methods:
 - a2c
 - lr_a2c_ku
 - lr_a2c_kg
+- lr_a2c_kd
 overrides:
 - trainer=jax
 preset: paper
