@@ -80,6 +80,33 @@ def test_iqm_is_the_mean_of_the_middle_half():
     assert row["iqm_low"] <= row["iqm"] <= row["iqm_high"]
 
 
+def test_intervals_do_not_depend_on_numpy_global_state():
+    """A rebuilt report has the same intervals, whatever drew from numpy before (rliable
+    resamples from numpy's global generator)."""
+    rng = np.random.default_rng(1)
+    episodes = pd.DataFrame(
+        {
+            "env_id": LAVAGAP,
+            "method": "ppo",
+            "column": "ppo",
+            "algo": "ppo",
+            "seed": range(10),
+            "condition": "clean",
+            "episode": 0,
+            "return": rng.uniform(0, 1, 10),
+            "length": 1,
+        }
+    )
+    np.random.seed(123)
+    first = summarize(episodes, reps=200, seed=0)
+    np.random.seed(456)
+    before = np.random.get_state()[1].copy()
+    second = summarize(episodes, reps=200, seed=0)
+    assert np.array_equal(np.random.get_state()[1], before)  # the caller's state is kept
+    pd.testing.assert_frame_equal(first, second)
+    assert first["iqm_low"].iloc[0] < first["iqm_high"].iloc[0]
+
+
 def test_tables_layout_bold_and_best_kappa(sweep: Path, tmp_path: Path):
     report = build_report([sweep], out=tmp_path / "report", reps=500, plots=True)
     md = (tmp_path / "report" / "adversarial.md").read_text().splitlines()

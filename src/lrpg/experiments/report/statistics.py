@@ -6,7 +6,9 @@ The statistics are described in :mod:`lrpg.experiments.report`.
 
 from __future__ import annotations
 
+import contextlib
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -66,7 +68,7 @@ def _interval(
 
     func = {"iqm": metrics.aggregate_iqm, "mean": metrics.aggregate_mean}[aggregate]
     scores = {"x": np.asarray(values, dtype=float).reshape(-1, 1)}
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _numpy_global_seed(seed):
         # arch warns that rliable's random_state= will change meaning; the draws are the same
         warnings.filterwarnings("ignore", category=FutureWarning, module="arch")
         point, interval = library.get_interval_estimates(
@@ -76,6 +78,22 @@ def _interval(
             random_state=np.random.RandomState(seed),
         )
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+
+
+@contextlib.contextmanager
+def _numpy_global_seed(seed: int) -> Iterator[None]:
+    """numpy's global generator seeded with ``seed`` inside, as it was outside.
+
+    rliable 1.2's ``StratifiedBootstrap.update_indices`` draws its resamples from
+    ``np.random.choice`` (the global generator), not from the ``random_state`` it is given, so
+    without this the intervals depend on whatever drew from numpy before and a rebuilt report
+    differs in the last digits of its intervals."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 def summarize(episodes: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
