@@ -22,6 +22,33 @@ def make_vec(n: int) -> DummyVecEnv:
     return DummyVecEnv([lambda: gym.make("CartPole-v1")] * n)
 
 
+def test_every_condition_gets_the_same_episode_seeds_from_a_seeded_factory(cartpole_ppo) -> None:
+    """A VecEnv made with ``seed=s`` passes ``s + k`` to slot ``k`` at its first reset; the
+    protocol's own episode seeds must win, or the second condition's first wave would start
+    from other episodes than the first's (common random numbers lost)."""
+    from lrpg.envs import make_vec_env
+
+    protocol = {"clean": None, "clean again": None, "T1": UniformNoise(0.5)}
+    together = evaluate_protocol(
+        cartpole_ppo,
+        lambda n: make_vec_env("CartPole-v1", n_envs=n, seed=0),
+        protocol,
+        n_episodes=6,
+        seed=100,
+        envs_per_condition=3,
+    )
+    np.testing.assert_array_equal(together["clean"].lengths, together["clean again"].lengths)
+    assert len(set(together["clean"].lengths.tolist())) > 1  # the episodes do differ
+    alone = evaluate(
+        cartpole_ppo,
+        make_vec_env("CartPole-v1", n_envs=3, seed=0),
+        UniformNoise(0.5),
+        n_episodes=6,
+        seed=100,
+    )
+    np.testing.assert_array_equal(together["T1"].lengths, alone.lengths)
+
+
 def test_protocol_equals_evaluate_per_condition(cartpole_ppo) -> None:
     """Clean, noise and a single attack: identical returns and lengths to separate evaluate
     calls with n_envs equal to the group size (two waves of 3 for 5 episodes)."""

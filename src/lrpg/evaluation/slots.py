@@ -93,8 +93,10 @@ class SlotEnv(gym.Wrapper):
 
     While ``paused``, ``step`` returns the last observation without simulating, so a slot whose
     episode is over does not pay for stepping the auto-reset episode it would ignore.
-    ``next_seed`` is used by the next ``reset`` that is given no seed of its own, then cleared
-    (the auto-resets inside a wave continue the env's own random stream, as without it).
+    ``next_seed`` is used by the next ``reset``, then cleared (the auto-resets inside a wave
+    continue the env's own random stream, as without it). It takes precedence over a seed the
+    VecEnv passes: a DummyVecEnv made with ``seed=s`` passes ``s + k`` to slot ``k`` at its first
+    reset, which for the second and later conditions of a protocol is not their episode's seed.
     """
 
     def __init__(self, env: gym.Env) -> None:
@@ -104,7 +106,7 @@ class SlotEnv(gym.Wrapper):
         self._last: Any = None
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
-        if kwargs.get("seed") is None and self.next_seed is not None:
+        if self.next_seed is not None:
             kwargs["seed"] = self.next_seed
         self.next_seed = None
         self.paused = False
