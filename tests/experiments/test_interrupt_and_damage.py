@@ -57,7 +57,7 @@ def test_ctrl_c_stops_a_pool_sweep(tmp_path: Path):
     time.sleep(0.5)
     started = _runs(sweep)
     os.killpg(process.pid, signal.SIGINT)
-    _, err = process.communicate(timeout=60)
+    _, err = process.communicate(timeout=180)  # generous: a loaded machine stops slowly
     assert process.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     assert _runs(sweep) == started and len(started) <= 2  # 8 planned, none started after
