@@ -74,6 +74,8 @@ def test_bad_mappings_and_in_place_changes_are_refused():
         as_run_config({k: v for k, v in stored.items() if k != "seed"})
     with pytest.raises(ValueError, match="'gamma' must be a finite number in \\[0, 1\\]"):
         as_run_config({**stored, "hyperparams": {**stored["hyperparams"], "gamma": 2.0}})
+    with pytest.raises(ValueError, match="noise: missing \\['gaussian_std'\\]"):
+        as_run_config({**stored, "noise": {"uniform_bound": 1.0}})
     config = RunConfig.from_dict(stored)
     assert as_run_config(config) is config
     config.protocol.n_episodes = 0

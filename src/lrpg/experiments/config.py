@@ -174,6 +174,9 @@ def validate_run_config(config: RunConfig | Mapping[str, Any]) -> None:
     where = f"hyperparams of {config['algo']} on {config['env_id']}"
     validate_hyperparams(config["hyperparams"], config["algo"], where)
     _check_section(config["noise"], NOISE_TYPES, "noise")
+    missing_noise = sorted(set(NOISE_TYPES) - set(config["noise"]))
+    if missing_noise:
+        raise ValueError(f"noise: missing {missing_noise}; expected {sorted(NOISE_TYPES)}")
     _check_section(config["protocol"], PROTOCOL_TYPES, "protocol")
     validate_conditions(config["protocol"]["conditions"])
     spec.validate_options(config["method_options"])
