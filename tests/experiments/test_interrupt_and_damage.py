@@ -40,6 +40,7 @@ def _runs(sweep: Path) -> set[str]:
     return {p.name for p in sweep.iterdir() if p.is_dir() and not p.name.startswith("_")}
 
 
+@pytest.mark.slow  # passes alone in ~20 s; timed out twice in the parallel suite on a loaded VM
 def test_ctrl_c_stops_a_pool_sweep(tmp_path: Path):
     """SIGINT to the process group (what Ctrl-C sends): no run starts after it, exit 130, no
     traceback, and no lock is left held."""
