@@ -198,11 +198,13 @@ def prepare_sweep_dir(
     planned = [(out / name, config) for name, config in runs]
     for path, config in planned:
         run = RunDir(path)
-        if run.config_path.exists() and run.read_config() != config.as_dict():
+        stored_run = run.read_config() if run.config_path.exists() else None
+        run_record = config.as_dict()
+        if stored_run is not None and stored_run != run_record:
             if not allow_changes:
                 raise ValueError(
                     f"run {str(path)!r} holds a different config "
-                    f"(differing: {sorted(diff_keys(run.read_config(), config.as_dict()))}); refusing to "
+                    f"(differing: {sorted(diff_keys(stored_run, run_record))}); refusing to "
                     "reuse it. Pass --allow-changes to move it to _superseded/."
                 )
             run.archive(out / SUPERSEDED_DIR)
