@@ -101,6 +101,14 @@ CASES = [
         id="ppo-box2d-replayed",
     ),
     pytest.param(
+        # one Box2D world for the environment's life: exact because each episode runs in a new
+        # copy (lrpg.experiments.replay); the killed run resumes mid-episode after earlier ones
+        "ppo",
+        "BipedalWalker-v3",
+        ["ppo:n_steps=64", "protocol.curve_conditions=[clean]", "protocol.curve_episodes=1"],
+        id="ppo-bipedalwalker-replayed",
+    ),
+    pytest.param(
         "lr_a2c_kd",
         "MiniGrid-LavaGapS6-v0",
         ["a2c:n_steps=16"],

@@ -4,12 +4,14 @@ stood: the next observations, rewards and ends are equal, bit for bit."""
 from __future__ import annotations
 
 import copy
+import functools
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from lrpg.experiments.replay import EpisodeReplay, replay_layer
+from lrpg.envs import make_env
+from lrpg.experiments.replay import EpisodeReplay, keeps_state_across_episodes, replay_layer
 
 pytest.importorskip("Box2D")
 
@@ -25,42 +27,85 @@ def _run(env: gym.Env, actions: np.ndarray) -> list[tuple]:
     return out
 
 
-@pytest.mark.parametrize(
-    ("env_id", "seeded_episode"),
-    [
-        ("LunarLanderContinuous-v3", True),
-        ("LunarLanderContinuous-v3", False),
-        # BipedalWalker keeps one Box2D world for the environment's life: only its first episode
-        # replays exactly (docs/experiments.md, "Checkpoints")
-        ("BipedalWalker-v3", True),
-    ],
-    ids=["lunarlander-seeded", "lunarlander-auto-reset", "bipedalwalker-first-episode"],
-)
-def test_a_replayed_copy_continues_like_the_original(env_id, seeded_episode):
-    rng = np.random.default_rng(0)
-    original = EpisodeReplay(gym.make(env_id))
-    original.reset(seed=3)
-    space = original.action_space
-    if not seeded_episode:  # end the seeded episode; the next one starts from the generator
+def _replayed_copy(original: EpisodeReplay, env_id: str, rebuild) -> EpisodeReplay:
+    """A fresh environment given ``original``'s record and replayed, as a resume does."""
+    fresh = EpisodeReplay(make_env(env_id), rebuild=rebuild)
+    fresh.episode_reset = copy.deepcopy(original.episode_reset)
+    fresh.episode_actions = copy.deepcopy(original.episode_actions)
+    fresh.replay()
+    return fresh
+
+
+def _play_episodes(env: EpisodeReplay, rng: np.random.Generator, n: int) -> None:
+    space = env.action_space
+    for _ in range(n):
         while True:
-            *_, terminated, truncated, _ = original.step(rng.uniform(space.low, space.high))
+            *_, terminated, truncated, _ = env.step(rng.uniform(space.low, space.high))
             if terminated or truncated:
                 break
-        original.reset()
+        env.reset()
+
+
+@pytest.mark.parametrize(
+    ("env_id", "episodes_before"),
+    [
+        ("LunarLanderContinuous-v3", 0),
+        ("LunarLanderContinuous-v3", 1),
+        ("BipedalWalker-v3", 0),
+        # BipedalWalker keeps one Box2D world for the environment's life: exact after the first
+        # episode only because each episode runs in a new copy (``rebuild``)
+        ("BipedalWalker-v3", 3),
+    ],
+    ids=[
+        "lunarlander-seeded",
+        "lunarlander-auto-reset",
+        "bipedalwalker-first-episode",
+        "bipedalwalker-later-episode",
+    ],
+)
+def test_a_replayed_copy_continues_like_the_original(env_id, episodes_before):
+    """Replayed mid-episode, the copy goes on exactly like the original, through later episodes
+    (auto-reset from the carried generator) too."""
+    gym_id = "LunarLander-v3" if env_id.startswith("LunarLander") else env_id
+    rebuild = functools.partial(make_env, env_id) if keeps_state_across_episodes(gym_id) else None
+    rng = np.random.default_rng(0)
+    original = EpisodeReplay(make_env(env_id), rebuild=rebuild)
+    original.reset(seed=3)
+    space = original.action_space
+    _play_episodes(original, rng, episodes_before)
+    if episodes_before:  # the episode started from the generator, not from a seed
         assert original.episode_reset["seed"] is None and original.episode_reset["rng"]
     for _ in range(40):
         original.step(rng.uniform(space.low, space.high).astype(space.dtype))
 
-    fresh = EpisodeReplay(gym.make(env_id))
-    fresh.episode_reset = copy.deepcopy(original.episode_reset)
-    fresh.episode_actions = copy.deepcopy(original.episode_actions)
-    fresh.replay()
+    fresh = _replayed_copy(original, env_id, rebuild)
 
-    actions = rng.uniform(space.low, space.high, size=(200, *space.shape)).astype(space.dtype)
+    actions = rng.uniform(space.low, space.high, size=(4000, *space.shape)).astype(space.dtype)
     expected, got = _run(original, actions), _run(fresh, actions)
+    assert sum(reward is None for _, reward, *_ in expected) >= 2  # later episodes are checked
     assert len(expected) == len(got)
     for (o1, *rest1), (o2, *rest2) in zip(expected, got, strict=True):
         assert np.array_equal(o1, o2) and rest1 == rest2
+
+
+def test_bipedalwalker_needs_a_new_copy_per_episode():
+    """Why ``rebuild`` exists: without it, BipedalWalker replayed after its first episode drifts."""
+    assert keeps_state_across_episodes("BipedalWalker-v3")
+    assert not keeps_state_across_episodes("LunarLander-v3")
+    rng = np.random.default_rng(0)
+    original = EpisodeReplay(gym.make("BipedalWalker-v3"))
+    original.reset(seed=3)
+    _play_episodes(original, rng, 3)
+    space = original.action_space
+    for _ in range(40):
+        original.step(rng.uniform(space.low, space.high).astype(space.dtype))
+    fresh = _replayed_copy(original, "BipedalWalker-v3", rebuild=None)
+    actions = rng.uniform(space.low, space.high, size=(300, *space.shape)).astype(space.dtype)
+    expected, got = _run(original, actions), _run(fresh, actions)
+    assert any(
+        len(a[0]) != len(b[0]) or not np.array_equal(a[0], b[0])
+        for a, b in zip(expected, got, strict=False)
+    )
 
 
 def test_without_replay_the_copies_differ():

@@ -28,10 +28,9 @@ other object (LunarLander's and BipedalWalker's Box2D worlds) is rebuilt instead
 its current episode: the training environments carry an
 :class:`~lrpg.experiments.replay.EpisodeReplay` that records how the episode was reset and the
 actions since, and the resume resets a fresh copy the same way and takes the same actions
-(exact where the simulator rebuilds its whole state at each reset, as LunarLander does;
-BipedalWalker keeps one Box2D world across episodes, so after its first episode the replayed
-copy starts alike and drifts apart at float level; ``state.json`` lists the replayed
-simulators as ``envs_replayed``). Only
+(exact: LunarLander rebuilds its whole state at each reset, and BipedalWalker, which keeps one
+Box2D world across episodes, runs each training episode in a new copy of the environment;
+``state.json`` lists the replayed simulators as ``envs_replayed``). Only
 an environment with neither (not built by the experiments) is reset at the resume (seeded from
 the run's seed and the step count): the continuation is then a correct run, not the
 uninterrupted one, and ``state.json`` says so (``envs_restored: false``).

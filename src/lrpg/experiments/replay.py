@@ -10,21 +10,37 @@ where the checkpointed one was (bodies, contacts, terrain and the environment's 
 alike). :class:`EpisodeReplay` keeps that record as plain data; replaying costs at most one
 episode of simulator steps per environment, once, at the resume.
 
-Exact where the simulator rebuilds its whole state at each reset: LunarLander creates a new
-Box2D world per episode (tested bit for bit). BipedalWalker keeps one world for the
-environment's life, and the world's internal bookkeeping (its broad-phase tree, the order of its
-contacts) carries over from earlier episodes; only its first episode replays exactly, later ones
-start alike and drift apart at float level, a valid continuation but not the uninterrupted run.
-Replaying every episode since the environment was made would be exact there, at the cost of a
-record that grows with the run.
+Exact where no simulator state outlives an episode. LunarLander creates a new Box2D world per
+episode (tested bit for bit). BipedalWalker keeps one world for the environment's life, and the
+world's internal bookkeeping (its broad-phase tree, the order of its contacts) carries over from
+earlier episodes, so a replay of its current episode alone would start alike and drift apart at
+float level. For such simulators (:data:`PERSISTENT_SIMULATORS`) the wrapper runs every episode
+in a new copy of the environment (``rebuild``), the generator carried over: the episode's
+trajectory then depends only on how it was reset and the actions taken, in the uninterrupted run
+and in the resumed one alike (tested bit for bit across episodes). A new copy costs about 2 ms
+per episode.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+#: entry points of simulators that keep state from one episode to the next, which a replay of
+#: the current episode does not rebuild (BipedalWalker's one Box2D world); their episodes each
+#: run in a new copy of the environment
+PERSISTENT_SIMULATORS: frozenset[str] = frozenset(
+    {"gymnasium.envs.box2d.bipedal_walker:BipedalWalker"}
+)
+
+
+def keeps_state_across_episodes(gym_id: str) -> bool:
+    """Whether the registered environment ``gym_id``'s simulator carries state from one episode
+    into the next (its entry point is in :data:`PERSISTENT_SIMULATORS`)."""
+    return gym.spec(gym_id).entry_point in PERSISTENT_SIMULATORS
 
 
 class EpisodeReplay(gym.Wrapper):  # type: ignore[type-arg]
@@ -33,10 +49,20 @@ class EpisodeReplay(gym.Wrapper):  # type: ignore[type-arg]
 
     Transparent otherwise: observations, rewards, ends and every random draw are the wrapped
     environment's.
+
+    :param rebuild: builds a new copy of the wrapped environment; when given, every episode
+        after the first runs in a new copy (the generator carried over, the old copy closed), so
+        that no simulator state outlives an episode and a replay of the current one is exact.
+        For the simulators in :data:`PERSISTENT_SIMULATORS`.
     """
 
-    def __init__(self, env: gym.Env) -> None:  # type: ignore[type-arg]
+    def __init__(
+        self,
+        env: gym.Env,  # type: ignore[type-arg]
+        rebuild: Callable[[], gym.Env] | None = None,  # type: ignore[type-arg]
+    ) -> None:
         super().__init__(env)
+        self.rebuild = rebuild
         #: ``{"seed", "options", "rng"}`` of the last reset (None before the first): the seed it
         #: was given, or else the simulator's generator state just before it
         self.episode_reset: dict[str, Any] | None = None
@@ -44,7 +70,12 @@ class EpisodeReplay(gym.Wrapper):  # type: ignore[type-arg]
         self.episode_actions: list[np.ndarray] = []
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
-        rng = None if seed is not None else self.env.unwrapped.np_random.bit_generator.state
+        generator = self.env.unwrapped.np_random
+        rng = None if seed is not None else generator.bit_generator.state
+        if self.rebuild is not None and self.episode_reset is not None:
+            self.env.close()
+            self.env = self.rebuild()
+            self.env.unwrapped.np_random = generator  # the same stream goes on
         self.episode_reset = {"seed": seed, "options": options, "rng": rng}
         self.episode_actions = []
         return self.env.reset(seed=seed, options=options)
@@ -78,4 +109,9 @@ def replay_layer(chain: list[Any]) -> int | None:
     return None
 
 
-__all__ = ["EpisodeReplay", "replay_layer"]
+__all__ = [
+    "PERSISTENT_SIMULATORS",
+    "EpisodeReplay",
+    "keeps_state_across_episodes",
+    "replay_layer",
+]
