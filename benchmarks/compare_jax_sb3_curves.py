@@ -1,8 +1,10 @@
-"""Learning curves of the JAX trainer against SB3: the paper's LavaGap PPO row (Table 6).
+"""Learning curves of the JAX trainer against SB3, for one method on one MiniGrid environment.
 
 Both trainers train ``--seeds`` agents with the run config ``lrpg train`` resolves for
-``ppo`` on ``MiniGrid-LavaGapS6-v0`` (preset ``paper``, every hyperparameter of the row) but for
-``--steps`` environment steps each:
+``--method`` (default ``ppo``; any on-policy method: ``a2c``, ``lr_ppo_ku``, ``lr_a2c_kd``,
+``sa_ppo_k1``, ...) on ``--env`` (default ``MiniGrid-LavaGapS6-v0``) with preset ``paper``
+(every hyperparameter of the paper's row, the method's robustness settings) and the ``--set``
+overrides, but for ``--steps`` environment steps each:
 
 * **SB3**: ``build_model`` + ``model.learn`` (the ``sb3`` trainer's model and environments),
   one process per agent, ``--workers`` at a time; the curve is ``rollout/ep_rew_mean`` after each
@@ -19,6 +21,7 @@ trainers' learning curves are statistically indistinguishable at this sample siz
 exits 1 otherwise. Run by hand (a few minutes on 2 cores)::
 
     .venv/bin/python benchmarks/compare_jax_sb3_curves.py --seeds 5 --steps 49152
+    .venv/bin/python benchmarks/compare_jax_sb3_curves.py --method sa_ppo_k1 --seeds 5 --steps 49152
 """
 
 from __future__ import annotations
@@ -29,20 +32,29 @@ import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from multiprocessing import get_context
 
 import numpy as np
 
-ENV_ID = "MiniGrid-LavaGapS6-v0"
+
+@dataclass(frozen=True)
+class Setup:
+    """What both trainers train: the method, the environment, the budget and the overrides."""
+
+    method: str = "ppo"
+    env_id: str = "MiniGrid-LavaGapS6-v0"
+    steps: int = 49152
+    overrides: tuple[str, ...] = field(default_factory=tuple)
+
+    def config(self, seed: int):
+        from lrpg.experiments.config import resolve_run_config
+
+        overrides = [f"n_timesteps={self.steps}", *self.overrides]
+        return resolve_run_config(self.method, self.env_id, seed, "paper", overrides)
 
 
-def _config(seed: int, steps: int) -> dict:
-    from lrpg.experiments.config import resolve_run_config
-
-    return resolve_run_config("ppo", ENV_ID, seed, "paper", [f"n_timesteps={steps}"])
-
-
-def sb3_curve(seed: int, steps: int) -> list[float]:
+def sb3_curve(seed: int, setup: Setup) -> list[float]:
     """One SB3 agent's ``rollout/ep_rew_mean`` after each rollout (NaN before an episode)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
@@ -50,7 +62,7 @@ def sb3_curve(seed: int, steps: int) -> list[float]:
     from lrpg.experiments.train import build_model, make_train_env
 
     torch.set_num_threads(1)
-    config = _config(seed, steps)
+    config = setup.config(seed)
     env = make_train_env(config, None)
     model = build_model(config, env)
     curve: list[float] = []
@@ -63,21 +75,21 @@ def sb3_curve(seed: int, steps: int) -> list[float]:
         def _on_step(self) -> bool:
             return True
 
-    model.learn(total_timesteps=steps, callback=Curve())
+    model.learn(total_timesteps=setup.steps, callback=Curve())
     env.close()
     return curve
 
 
-def jax_curves(seeds: list[int], steps: int) -> np.ndarray:
+def jax_curves(seeds: list[int], setup: Setup) -> np.ndarray:
     """The JAX agents' ``ep_rew_mean`` after each rollout, ``(n_rollouts, n_seeds)``."""
     from lrpg.experiments.train import build_model, make_train_env
     from lrpg.jax.onpolicy import TrainConfig, train
 
-    config = _config(seeds[0], steps)
+    config = setup.config(seeds[0])
     env = make_train_env(config, None)
     model = build_model(config, env)
     env.close()
-    _, metrics = train(TrainConfig.from_sb3(model, ENV_ID, steps), seeds)
+    _, metrics = train(TrainConfig.from_sb3(model, setup.env_id, setup.steps), seeds)
     return np.asarray(metrics.ep_rew_mean)
 
 
@@ -111,6 +123,9 @@ def main() -> int:
     from scipy.stats import mannwhitneyu
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--method", default="ppo")
+    parser.add_argument("--env", default="MiniGrid-LavaGapS6-v0")
+    parser.add_argument("--set", action="append", default=[], metavar="[ALGO:]KEY=VALUE")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=49152)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -118,13 +133,15 @@ def main() -> int:
     parser.add_argument("--json", default=None, help="write the curves and tests here")
     args = parser.parse_args()
     seeds = list(range(args.seeds))
-    print(f"load average at start: {os.getloadavg()}")
+    setup = Setup(args.method, args.env, args.steps, tuple(args.set))
+    setup.config(seeds[0])  # a bad method, environment or override fails here, before training
+    print(f"{setup}; load average at start: {os.getloadavg()}")
     start = time.perf_counter()
-    jax_result = jax_curves(seeds, args.steps)
+    jax_result = jax_curves(seeds, setup)
     jax_seconds = time.perf_counter() - start
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
-        sb3_result = np.asarray(list(pool.map(sb3_curve, seeds, [args.steps] * len(seeds)))).T
+        sb3_result = np.asarray(list(pool.map(sb3_curve, seeds, [setup] * len(seeds)))).T
     sb3_seconds = time.perf_counter() - start
     print(f"load average at end: {os.getloadavg()}")
     print(
@@ -132,7 +149,15 @@ def main() -> int:
         f"({args.workers} processes)"
     )
     passed = True
-    report: dict = {"steps": args.steps, "seeds": seeds, "tests": {}}
+    report: dict = {
+        "method": setup.method,
+        "env_id": setup.env_id,
+        "steps": setup.steps,
+        "overrides": list(setup.overrides),
+        "seeds": seeds,
+        "seconds": {"jax": jax_seconds, "sb3": sb3_seconds},
+        "tests": {},
+    }
     for name, jax_score, sb3_score in zip(
         ("final return", "area under the curve"),
         scores(jax_result),
