@@ -196,7 +196,7 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatc
     configs = [resolve_run_config("ppo", ENV, seed, "quick", overrides) for seed in (0, 1)]
 
     def cell(root: Path) -> list[RunDir]:
-        return [RunDir(root / run_name("ppo", ENV, c["seed"])) for c in configs]
+        return [RunDir(root / run_name("ppo", ENV, c.seed)) for c in configs]
 
     def train(runs: list[RunDir]) -> list[dict]:
         for run, config in zip(runs, configs, strict=True):
@@ -205,7 +205,9 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatc
         return jax_trainer.train_cell(configs, runs)
 
     whole = cell(tmp_path / "whole")
-    assert [t["resumed_at"] for t in train(whole)] == [0, 0]
+    timings = train(whole)
+    assert [t["resumed_at"] for t in timings] == [0, 0]
+    assert [t["checkpoints"] for t in timings] == [[256, 512, 768]] * 2  # one per compiled call
 
     killed = cell(tmp_path / "killed")
     calls = {"n": 0}
@@ -224,7 +226,9 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatc
     checkpoint = read_jax_checkpoint(killed[0].path)
     assert checkpoint["updates_done"] == 2 and checkpoint["cell_seeds"] == [0, 1]
     assert [run.claim(c) for run, c in zip(killed, configs, strict=True)] == ["checkpoint"] * 2
-    assert [t["resumed_at"] for t in train(killed)] == [512, 512]
+    timings = train(killed)
+    assert [t["resumed_at"] for t in timings] == [512, 512]
+    assert [t["checkpoints"] for t in timings] == [[768]] * 2
     for a, b in zip(whole, killed, strict=True):
         assert a.file("progress.csv").read_text() == b.file("progress.csv").read_text()
         assert a.training_state_path.read_text() == b.training_state_path.read_text()

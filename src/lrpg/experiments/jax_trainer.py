@@ -291,6 +291,7 @@ def train_cell(
         bar = _bar(n_updates * per_update, progress, f"jax x{len(seeds)}")
         bar.update(done * per_update)
         slowest = 0.0
+        written: list[int] = []  # the steps of the checkpoints this call wrote
         boundaries = list(np.cumsum([0, *lengths]))
         if done not in boundaries:
             raise ValueError(f"a JAX checkpoint at update {done} is not at a chunk boundary")
@@ -304,6 +305,7 @@ def train_cell(
             slowest = max(slowest, time.perf_counter() - call_start)
             done += length
             write_cell_checkpoints(runs, seeds, state, history, done)
+            written.append(int(done * per_update))
             bar.update(length * per_update)
         bar.close()
         resumed_at = 0 if checkpoints is None else checkpoints[0]["updates_done"] * per_update
@@ -340,7 +342,7 @@ def train_cell(
                     "train_cpu_seconds": cpu_seconds,
                     "device": device,
                     "resumed_at": resumed_at,
-                    "checkpoints": [],
+                    "checkpoints": written,
                     "cell_seeds": seeds,
                 }
             )

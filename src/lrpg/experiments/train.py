@@ -290,10 +290,13 @@ def train(
     return elapsed
 
 
-def load_model(config: RunConfig, run: RunDir, trust: bool = False) -> Any:
+def load_model(
+    config: RunConfig | Mapping[str, Any], run: RunDir, trust: bool = False
+) -> Any:
     """A run's trained model (on CPU), read back without unpickling anything.
 
-    The model is built from ``config`` (validated by the caller) on a fresh environment, its
+    The model is built from ``config`` (a :class:`RunConfig`, or the mapping of a run's
+    ``config.yaml``, validated here) on a fresh environment, its
     weights are read from ``model.zip``'s ``*.pth`` members (``torch.load(weights_only=True)``)
     and its counters and lexicographic state from ``training_state.json``; the zip's ``data``
     member, a pickle, is never opened.
@@ -303,6 +306,7 @@ def load_model(config: RunConfig, run: RunDir, trust: bool = False) -> Any:
         before ``training_state.json`` existed load either way).
     :raises ValueError: naming the file that cannot be read or does not fit the config.
     """
+    config = as_run_config(config)
     if trust:
         cls = get_method(config.method).algorithm_class()
         return cls.load(str(run.model_path), device="cpu")
