@@ -290,9 +290,7 @@ def train(
     return elapsed
 
 
-def load_model(
-    config: RunConfig | Mapping[str, Any], run: RunDir, trust: bool = False
-) -> Any:
+def load_model(config: RunConfig | Mapping[str, Any], run: RunDir, trust: bool = False) -> Any:
     """A run's trained model (on CPU), read back without unpickling anything.
 
     The model is built from ``config`` (a :class:`RunConfig`, or the mapping of a run's
