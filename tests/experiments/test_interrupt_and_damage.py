@@ -40,7 +40,10 @@ def _runs(sweep: Path) -> set[str]:
     return {p.name for p in sweep.iterdir() if p.is_dir() and not p.name.startswith("_")}
 
 
-@pytest.mark.slow  # passes alone in ~20 s; timed out twice in the parallel suite on a loaded VM
+# passes alone in ~20 s (and 10 times of 10 by hand, SIGINT at any point of the pool's start), but
+# timed out twice in the parallel suite on a loaded VM and once in `make test-slow` (2026-12-17,
+# serial, idle machine): not understood; a failure now lists the sweep's live processes
+@pytest.mark.slow
 def test_ctrl_c_stops_a_pool_sweep(tmp_path: Path):
     """SIGINT to the process group (what Ctrl-C sends): no run starts after it, exit 130, no
     traceback, and no lock is left held."""
@@ -58,7 +61,16 @@ def test_ctrl_c_stops_a_pool_sweep(tmp_path: Path):
     time.sleep(0.5)
     started = _runs(sweep)
     os.killpg(process.pid, signal.SIGINT)
-    _, err = process.communicate(timeout=180)  # generous: a loaded machine stops slowly
+    try:
+        _, err = process.communicate(timeout=180)  # generous: a loaded machine stops slowly
+    except subprocess.TimeoutExpired:  # say which processes of the sweep were still alive
+        alive = subprocess.run(
+            ["ps", "-o", "pid,ppid,stat,etime,args", "-g", str(process.pid)],
+            capture_output=True,
+            text=True,
+        ).stdout
+        os.killpg(process.pid, signal.SIGKILL)
+        pytest.fail(f"the sweep had not stopped 180 s after SIGINT; its processes:\n{alive}")
     assert process.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     assert _runs(sweep) == started and len(started) <= 2  # 8 planned, none started after
