@@ -2,6 +2,7 @@ envs:
 - MiniGrid-LavaGapS6-v0
 methods:
 - lr_a2c_ku
+- lr_a2c_kd
 overrides:
 - method_options.lexicographic.k1_estimate=surrogate
 - method_options.lexicographic.reference=mean
