@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from lrpg.envs import make_env
+from lrpg.envs import make_env, resolve_env_id
 from lrpg.experiments.replay import EpisodeReplay, keeps_state_across_episodes, replay_layer
 
 pytest.importorskip("Box2D")
@@ -66,7 +66,7 @@ def _play_episodes(env: EpisodeReplay, rng: np.random.Generator, n: int) -> None
 def test_a_replayed_copy_continues_like_the_original(env_id, episodes_before):
     """Replayed mid-episode, the copy goes on exactly like the original, through later episodes
     (auto-reset from the carried generator) too."""
-    gym_id = "LunarLander-v3" if env_id.startswith("LunarLander") else env_id
+    gym_id, _ = resolve_env_id(env_id)
     rebuild = functools.partial(make_env, env_id) if keeps_state_across_episodes(gym_id) else None
     rng = np.random.default_rng(0)
     original = EpisodeReplay(make_env(env_id), rebuild=rebuild)
