@@ -4,14 +4,18 @@ stood: the next observations, rewards and ends are equal, bit for bit."""
 from __future__ import annotations
 
 import copy
-import functools
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from lrpg.envs import make_env, resolve_env_id
-from lrpg.experiments.replay import EpisodeReplay, keeps_state_across_episodes, replay_layer
+from lrpg.envs import make_env
+from lrpg.experiments.replay import (
+    EpisodeReplay,
+    keeps_state_across_episodes,
+    replay_layer,
+    replay_wrapper,
+)
 
 pytest.importorskip("Box2D")
 
@@ -27,9 +31,8 @@ def _run(env: gym.Env, actions: np.ndarray) -> list[tuple]:
     return out
 
 
-def _replayed_copy(original: EpisodeReplay, env_id: str, rebuild) -> EpisodeReplay:
-    """A fresh environment given ``original``'s record and replayed, as a resume does."""
-    fresh = EpisodeReplay(make_env(env_id), rebuild=rebuild)
+def _replayed_copy(original: EpisodeReplay, fresh: EpisodeReplay) -> EpisodeReplay:
+    """``fresh`` (a new copy) given ``original``'s record and replayed, as a resume does."""
     fresh.episode_reset = copy.deepcopy(original.episode_reset)
     fresh.episode_actions = copy.deepcopy(original.episode_actions)
     fresh.replay()
@@ -66,10 +69,9 @@ def _play_episodes(env: EpisodeReplay, rng: np.random.Generator, n: int) -> None
 def test_a_replayed_copy_continues_like_the_original(env_id, episodes_before):
     """Replayed mid-episode, the copy goes on exactly like the original, through later episodes
     (auto-reset from the carried generator) too."""
-    gym_id, _ = resolve_env_id(env_id)
-    rebuild = functools.partial(make_env, env_id) if keeps_state_across_episodes(gym_id) else None
+    wrap = replay_wrapper(env_id)  # what the training environments get
     rng = np.random.default_rng(0)
-    original = EpisodeReplay(make_env(env_id), rebuild=rebuild)
+    original = wrap(make_env(env_id))
     original.reset(seed=3)
     space = original.action_space
     _play_episodes(original, rng, episodes_before)
@@ -78,7 +80,7 @@ def test_a_replayed_copy_continues_like_the_original(env_id, episodes_before):
     for _ in range(40):
         original.step(rng.uniform(space.low, space.high).astype(space.dtype))
 
-    fresh = _replayed_copy(original, env_id, rebuild)
+    fresh = _replayed_copy(original, wrap(make_env(env_id)))
 
     actions = rng.uniform(space.low, space.high, size=(4000, *space.shape)).astype(space.dtype)
     expected, got = _run(original, actions), _run(fresh, actions)
@@ -92,6 +94,10 @@ def test_bipedalwalker_needs_a_new_copy_per_episode():
     """Why ``rebuild`` exists: without it, BipedalWalker replayed after its first episode drifts."""
     assert keeps_state_across_episodes("BipedalWalker-v3")
     assert not keeps_state_across_episodes("LunarLander-v3")
+    assert replay_wrapper("BipedalWalker-v3")(gym.make("BipedalWalker-v3")).rebuild is not None
+    assert (
+        replay_wrapper("LunarLanderContinuous")(make_env("LunarLanderContinuous")).rebuild is None
+    )
     rng = np.random.default_rng(0)
     original = EpisodeReplay(gym.make("BipedalWalker-v3"))
     original.reset(seed=3)
@@ -99,7 +105,7 @@ def test_bipedalwalker_needs_a_new_copy_per_episode():
     space = original.action_space
     for _ in range(40):
         original.step(rng.uniform(space.low, space.high).astype(space.dtype))
-    fresh = _replayed_copy(original, "BipedalWalker-v3", rebuild=None)
+    fresh = _replayed_copy(original, EpisodeReplay(gym.make("BipedalWalker-v3")))
     actions = rng.uniform(space.low, space.high, size=(300, *space.shape)).astype(space.dtype)
     expected, got = _run(original, actions), _run(fresh, actions)
     assert any(

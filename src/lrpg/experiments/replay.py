@@ -23,6 +23,7 @@ per episode.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -41,6 +42,17 @@ def keeps_state_across_episodes(gym_id: str) -> bool:
     """Whether the registered environment ``gym_id``'s simulator carries state from one episode
     into the next (its entry point is in :data:`PERSISTENT_SIMULATORS`)."""
     return gym.spec(gym_id).entry_point in PERSISTENT_SIMULATORS
+
+
+def replay_wrapper(env_id: str) -> Callable[[gym.Env], EpisodeReplay]:  # type: ignore[type-arg]
+    """The :class:`EpisodeReplay` wrapper for copies of ``env_id`` (a gymnasium id or an lrpg
+    alias, built by :func:`lrpg.envs.make_env`): with ``rebuild`` where the simulator keeps
+    state across episodes (:func:`keeps_state_across_episodes`), plain otherwise."""
+    from lrpg.envs import make_env, resolve_env_id
+
+    gym_id, _ = resolve_env_id(env_id)
+    rebuild = functools.partial(make_env, env_id) if keeps_state_across_episodes(gym_id) else None
+    return functools.partial(EpisodeReplay, rebuild=rebuild)
 
 
 class EpisodeReplay(gym.Wrapper):  # type: ignore[type-arg]
@@ -114,4 +126,5 @@ __all__ = [
     "EpisodeReplay",
     "keeps_state_across_episodes",
     "replay_layer",
+    "replay_wrapper",
 ]

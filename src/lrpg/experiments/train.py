@@ -12,7 +12,6 @@ zip; it is for runs written before this format, from a source the user trusts.
 
 from __future__ import annotations
 
-import functools
 import os
 import time
 from collections.abc import Mapping
@@ -90,15 +89,9 @@ def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -
     """
     from stable_baselines3.common.vec_env import VecCheckNan, VecNormalize
 
-    from lrpg.envs import make_env, make_vec_env, resolve_env_id
-    from lrpg.experiments.replay import EpisodeReplay, keeps_state_across_episodes
+    from lrpg.envs import make_vec_env
+    from lrpg.experiments.replay import replay_wrapper
 
-    # a checkpoint can rebuild a Box2D episode by replaying it; BipedalWalker's episodes each run
-    # in a new copy so that the replay is exact (lrpg.experiments.replay)
-    gym_id, _ = resolve_env_id(config.env_id)
-    rebuild = (
-        functools.partial(make_env, config.env_id) if keeps_state_across_episodes(gym_id) else None
-    )
     monitor_dir = None if run_path is None else str(Path(run_path) / MONITOR_DIR)
     venv = VecCheckNan(
         make_vec_env(
@@ -106,7 +99,9 @@ def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -
             n_envs=config.n_envs,
             seed=config.seed,
             monitor_dir=monitor_dir,
-            wrapper=functools.partial(EpisodeReplay, rebuild=rebuild),
+            # a checkpoint can rebuild a Box2D episode by replaying it (BipedalWalker's episodes
+            # each run in a new copy so that the replay is exact)
+            wrapper=replay_wrapper(config.env_id),
         ),
         raise_exception=True,
         check_inf=True,
