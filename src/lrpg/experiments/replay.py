@@ -17,8 +17,8 @@ earlier episodes, so a replay of its current episode alone would start alike and
 float level. For such simulators (:data:`PERSISTENT_SIMULATORS`) the wrapper runs every episode
 in a new copy of the environment (``rebuild``), the generator carried over: the episode's
 trajectory then depends only on how it was reset and the actions taken, in the uninterrupted run
-and in the resumed one alike (tested bit for bit across episodes). A new copy costs about 2 ms
-per episode.
+and in the resumed one alike (tested bit for bit across episodes). A new copy costs about
+1.3 ms per episode (``benchmarks/bench_episode_rebuild.py``).
 """
 
 from __future__ import annotations
