@@ -1,0 +1,25 @@
+"""Each agent's mean return per condition in committed sweeps (one line per method and seed),
+read by the report's own loader; for statements about single agents in results/README.md::
+
+    .venv/bin/python benchmarks/agent_scores.py results/table1-dynobs-ppo-800k
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from lrpg.experiments.report.loading import find_runs, load_episodes
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweeps", nargs="+")
+    args = parser.parse_args()
+    episodes = load_episodes(find_runs(args.sweeps))
+    means = episodes.groupby(["env_id", "method", "seed", "condition"])["return"].mean()
+    print(means.unstack("condition").round(2).to_string())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
