@@ -58,8 +58,8 @@ def test_bad_configs_are_refused_by_name(method, env_id, overrides, message):
 def test_unknown_preset_and_bad_seed():
     with pytest.raises(
         ValueError,
-        match=r"preset='fast' is unknown; expected one of \['continuous-quick', 'paper', 'quick', "
-        r"'tradeoff-toy'\]",
+        match=r"preset='fast' is unknown; expected one of \['continuous-quick', 'converged', 'paper', "
+        r"'quick', 'tradeoff-toy'\]",
     ):
         resolve_run_config("ppo", LAVAGAP, 0, "fast")
     with pytest.raises(ValueError, match=r"seed must be an integer in \[0, \d+\], got -1"):

@@ -69,7 +69,13 @@ def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Name
 
 
 def _add_config_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="quick", help="paper or quick (default: quick)")
+    from lrpg.experiments.config import presets
+
+    parser.add_argument(
+        "--preset",
+        default="quick",
+        help=f"a preset of configs/presets.yaml: {', '.join(presets())} (default: quick)",
+    )
     parser.add_argument(
         "--set",
         dest="overrides",

@@ -25,6 +25,28 @@ paper:
   protocol:
     n_episodes: 50
 
+converged:
+  description: >-
+    Table 1 and the adversarial table (the eight discrete-control methods on the three MiniGrid
+    tasks) with the paper's hyperparameters and protocol and 10 agents, but for each
+    environment and algorithm a step budget at which every method's learning curve has
+    plateaued, measured on committed runs (lrpg report's plateaus.md; docs/results.md,
+    "The converged preset", shows the curves and states each budget beside the paper's).
+    Only PPO on LavaGap changes: 500k steps instead of 6M (at 250k the slowest method's
+    curve plateaued at 131k). Every other budget stays the paper's, either because its curves
+    plateaued within it (A2C on LavaGap by 0.53M of 2M, PPO on Dynamic-Obstacles by 0.16M of
+    0.8M) or because no curve has been measured yet (PPO on LavaCrossing, A2C on
+    Dynamic-Obstacles), or A2C on LavaCrossing, which did not learn in the paper's 2M steps.
+  methods: [ppo, lr_ppo_ku, lr_ppo_kg, sa_ppo, a2c, lr_a2c_ku, lr_a2c_kg, lr_a2c_kd]
+  envs: [MiniGrid-LavaGapS6-v0, MiniGrid-LavaCrossingS9N1-v0, MiniGrid-Dynamic-Obstacles-6x6-v0]
+  seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  sa_ppo_kappas: [0.1, 1.0, 2.0]
+  protocol:
+    n_episodes: 50
+  hyperparams:
+    ppo:
+      MiniGrid-LavaGapS6-v0: {n_timesteps: 500000}
+
 quick:
   description: >-
     The same protocol at the size of a 2-core machine (make demo; measured in docs/results.md):

@@ -17,6 +17,7 @@ from lrpg.experiments.report.loading import (
     learning_curves,
     load_episodes,
 )
+from lrpg.experiments.report.plateau import plateau_table, render_plateaus
 from lrpg.experiments.report.plots import (
     plot_constraint_traces,
     plot_learning_curves,
@@ -45,7 +46,8 @@ def build_report(
     Files: ``summary.csv`` (every statistic of every method), ``entries.csv`` (one row per table
     entry), ``<table>.md/.tex/.csv`` per layout with data, ``report.md`` (all tables and the
     details), ``learning_<env>.png``, ``curves_<env>.png`` (evaluation during training,
-    :mod:`~lrpg.experiments.curves`), ``utility_robustness_<env>.png`` and, for a tolerance
+    :mod:`~lrpg.experiments.curves`), ``utility_robustness_<env>.png``, ``plateaus.md/.csv`` (where each method's training curve
+    plateaued, :mod:`~lrpg.experiments.report.plateau`) and, for a tolerance
     sweep, ``tradeoff.md/.csv`` and ``tradeoff_<env>.png`` (:func:`tradeoff_table`).
 
     :returns: ``{"markdown": report text, "files": [paths], "n_runs": int}``.
@@ -89,10 +91,17 @@ def build_report(
         "**Details** (median ± std across agents; IQM and rho with 95% bootstrap CIs)\n",
         render_details(entries),
     ]
+    training_curves = learning_curves(runs)
+    plateaus = plateau_table(training_curves)
+    plateau_text = render_plateaus(plateaus)
+    if plateau_text is not None:
+        write("plateaus.csv", plateaus.to_csv(index=False))
+        write("plateaus.md", plateau_text)
+        sections.append(plateau_text)
     markdown = "\n".join(sections)
     write("report.md", markdown)
     if plots:
-        files += plot_learning_curves(learning_curves(runs), out_dir)
+        files += plot_learning_curves(training_curves, out_dir)
         files += plot_constraint_traces(constraint_traces(runs), out_dir)
         from lrpg.experiments.curves import plot_robustness_curves, robustness_curves
 

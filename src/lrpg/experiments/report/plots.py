@@ -13,6 +13,7 @@ from lrpg.experiments.paper import (
     condition_label,
     env_stem,
 )
+from lrpg.experiments.report.plateau import seeds_on_grid
 from lrpg.experiments.report.statistics import (
     tradeoff_conditions,
 )
@@ -28,21 +29,6 @@ def save_figure(fig: object, out: Path, stem: str) -> Path:
     atomic_save(path, lambda p: fig.savefig(p, dpi=120))  # type: ignore[attr-defined]
     plt.close(fig)
     return path
-
-
-def _seeds_on_grid(
-    group: pd.DataFrame, columns: list[str], points: int
-) -> tuple[np.ndarray, list[np.ndarray]]:
-    """``columns`` of each seed of ``group`` interpolated on a common grid of ``points``
-    timesteps (the span every seed covers): the grid, and per column a (seeds, points) array."""
-    per_seed = [g.sort_values("timesteps") for _, g in group.groupby("seed")]
-    start = max(g["timesteps"].min() for g in per_seed)
-    stop = min(g["timesteps"].max() for g in per_seed)
-    grid = np.linspace(start, stop, points) if stop > start else np.array([start])
-    return grid, [
-        np.stack([np.interp(grid, g["timesteps"], g[column]) for g in per_seed])
-        for column in columns
-    ]
 
 
 def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> list[Path]:
@@ -61,7 +47,7 @@ def plot_learning_curves(curves: pd.DataFrame, out: Path, points: int = 100) -> 
     for env_id, env_curves in curves.groupby("env_id"):
         fig, ax = plt.subplots(figsize=(6, 4))
         for method, group in env_curves.groupby("method"):
-            grid, (values,) = _seeds_on_grid(group, ["return"], points)
+            grid, (values,) = seeds_on_grid(group, ["return"], points)
             median, low, high = agents_band(values)
             color = colors[method]
             ax.plot(grid, median, color=color, label=f"{method_label(method)} (n={len(values)})")
@@ -92,7 +78,7 @@ def plot_constraint_traces(traces: pd.DataFrame, out: Path, points: int = 100) -
     for env_id, env_traces in traces.groupby("env_id"):
         fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
         for method, group in env_traces.groupby("method"):
-            grid, (returns, bounds, lams) = _seeds_on_grid(
+            grid, (returns, bounds, lams) = seeds_on_grid(
                 group, ["return", "threshold", "lam"], points
             )
             color, label = colors[method], f"{method_label(method)} (n={len(returns)})"
