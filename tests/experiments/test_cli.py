@@ -23,6 +23,21 @@ def test_bad_config_is_one_error_line_and_nothing_is_written(tmp_path: Path, cap
     err = capsys.readouterr().err
     assert err.startswith("error: method 'lr_ppo_kx' is unknown; expected one of [")
     assert not out.exists()
+    # one run of "sa_ppo" (a sweep's every-kappa name) is told which name it needs
+    code = main(
+        [
+            "train",
+            "--method",
+            "sa_ppo",
+            "--env",
+            "MiniGrid-LavaGapS6-v0",
+            "--run-dir",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert code == 2 and "one run needs one kappa: sa_ppo_k<kappa>" in capsys.readouterr().err
+    assert not out.exists()
     code = main(["sweep", "--out", str(out), "--set", "gamma=fast", "--no-progress"])
     assert code == 2 and "'gamma' must be int or float, got 'fast'" in capsys.readouterr().err
     assert not out.exists()

@@ -225,9 +225,14 @@ def get_method(name: str) -> MethodSpec:
             None,
             kappa,
         )
+    if name == "sa_ppo":
+        raise ValueError(
+            "method 'sa_ppo' stands for every SA-PPO kappa of a sweep's preset; one run needs "
+            "one kappa: sa_ppo_k<kappa>, e.g. sa_ppo_k1"
+        )
     raise ValueError(
-        f"method {name!r} is unknown; expected one of {known_method_names()} "
-        "(sa_ppo_k<kappa>, e.g. sa_ppo_k1, for one SA-PPO kappa)"
+        f"method {name!r} is unknown; expected one of {list(METHODS)} or sa_ppo_k<kappa> (e.g. "
+        "sa_ppo_k1, one SA-PPO kappa; a sweep also takes sa_ppo, every kappa of its preset)"
     )
 
 
