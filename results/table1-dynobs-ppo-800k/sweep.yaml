@@ -2,6 +2,7 @@ envs:
 - MiniGrid-Dynamic-Obstacles-6x6-v0
 methods:
 - ppo
+- lr_ppo_ku
 overrides:
 - trainer=jax
 preset: paper
