@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 
 import pytest
@@ -43,6 +45,20 @@ def test_states_and_claim(tmp_path: Path):
     (run.path / "evaluation.json").write_text('{"conditions": {"clean": {"returns": [1.0]}}}')
     run.mark(DONE_MARKER, files=("evaluation.json",))
     assert run.state == "done" and run.is_complete and run.claim(config) == "done"
+
+
+def test_markers_name_the_machine_the_run_ran_on(tmp_path: Path):
+    """Another CPU trains other agents from the same code and seeds, so markers say which."""
+    import numpy as np
+
+    run = RunDir(tmp_path / "run")
+    run.claim({"method": "ppo", "seed": 0})
+    run.mark(DONE_MARKER, {"device": "cpu"})
+    payload = json.loads((run.path / DONE_MARKER).read_text())
+    machine = payload["machine"]
+    assert isinstance(machine["cpu"], str) and machine["cpu"]
+    assert machine["cores"] == os.cpu_count() and machine["numpy"] == np.__version__
+    assert payload["device"] == "cpu"  # the caller's information is kept beside it
 
 
 def test_partial_run_is_archived_not_deleted(tmp_path: Path):

@@ -158,6 +158,33 @@ def config_record(config: RunConfig | Mapping[str, Any]) -> dict[str, Any]:
     return config.as_dict() if isinstance(config, RunConfig) else dict(config)
 
 
+def machine_description() -> dict[str, Any]:
+    """What a run ran on, for its markers: the CPU model (``/proc/cpuinfo``'s ``model name``,
+    else :func:`platform.processor`), the logical cores, the OS and Python, and the versions of
+    the numerical packages already imported (torch, numpy, jax; none is imported for this)."""
+    import platform
+    import sys
+
+    cpu = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    packages = {
+        name: str(getattr(sys.modules[name], "__version__", "unknown"))
+        for name in ("torch", "numpy", "jax")
+        if name in sys.modules
+    }
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        **packages,
+    }
+
+
 class RunDir:
     """The files of one run and its state (``new``, ``partial``, ``trained`` or ``done``)."""
 
@@ -237,12 +264,17 @@ class RunDir:
 
         :param files: names of files in the run directory that the marker vouches for: their
             SHA-256 is recorded under ``files`` and checked by :meth:`damaged`.
+
+        The payload also records the machine (:func:`machine_description`): the same code, seeds
+        and packages train other agents on another CPU (float results differ by instruction
+        set), so a result is only reproducible bit for bit on the machine type it names.
         """
         from lrpg.experiments.artifacts import file_digest
 
         self.check_lock()
         payload: dict[str, Any] = {
             "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "machine": machine_description(),
             **(info or {}),
         }
         if files:
