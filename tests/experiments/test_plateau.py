@@ -141,3 +141,27 @@ def test_the_converged_preset_is_the_paper_preset_with_only_the_measured_budgets
                 changed[(method, env_id, key)] = ours.hyperparams[key]
     ppo_block = ["ppo", "lr_ppo_ku", "lr_ppo_kg", "sa_ppo_k0.1", "sa_ppo_k1", "sa_ppo_k2"]
     assert changed == {(m, LAVAGAP, "n_timesteps"): 500_000 for m in ppo_block}
+
+
+def test_a_tolerance_sweep_gets_one_curve_per_tolerance(tmp_path: Path):
+    """Runs of one method with two tolerances are two curves (and two plateau rows), not one
+    median over both."""
+    from lrpg.experiments.report import find_runs, learning_curves
+
+    grid, ramp = _ramp_then_flat()
+    for tolerance, curve in ((0.01, ramp), (0.3, 0.5 * ramp)):
+        config = resolve_run_config(
+            "lr_ppo_ku",
+            LAVAGAP,
+            0,
+            "quick",
+            ["protocol.conditions=[clean]", f"method_options.lexicographic.tolerance={tolerance}"],
+        )
+        name = run_name(f"lr_ppo_ku-tol{tolerance}", LAVAGAP, 0)
+        path = write_finished_run(tmp_path, name, config, {"clean": [1.0]})
+        pd.DataFrame({"time/total_timesteps": grid, "rollout/ep_rew_mean": curve}).to_csv(
+            path / "progress.csv", index=False
+        )
+    table = plateau_table(learning_curves(find_runs([tmp_path])), smooth=1).set_index("method")
+    assert sorted(table.index) == ["lr_ppo_ku-tol0.01", "lr_ppo_ku-tol0.3"]
+    assert table.loc["lr_ppo_ku-tol0.3", "final"] == pytest.approx(0.5)

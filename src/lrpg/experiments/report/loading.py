@@ -74,8 +74,9 @@ def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
 
 
 def learning_curves(runs: Sequence[RunDir]) -> pd.DataFrame:
-    """Training curves from each run's ``progress.csv``: env_id, method, seed, timesteps, return
-    (SB3's ``rollout/ep_rew_mean``)."""
+    """Training curves from each run's ``progress.csv``: env_id, method (the variant name of a
+    tolerance sweep's run, ``<method>-tol<t>``, so tolerances are not pooled), seed, timesteps,
+    return (SB3's ``rollout/ep_rew_mean``)."""
     frames = []
     for run in runs:
         path = run.file(PROGRESS_FILE)
@@ -90,7 +91,7 @@ def learning_curves(runs: Sequence[RunDir]) -> pd.DataFrame:
             pd.DataFrame(
                 {
                     "env_id": config["env_id"],
-                    "method": config["method"],
+                    "method": variant_name(config["method"], run_tolerance(config)),
                     "seed": config["seed"],
                     "timesteps": progress["time/total_timesteps"].to_numpy(),
                     "return": progress["rollout/ep_rew_mean"].to_numpy(),
