@@ -1,4 +1,5 @@
-"""``lrpg train``, ``lrpg sweep``, ``lrpg evaluate`` and ``lrpg report``: argument parsing only.
+"""``lrpg train``, ``lrpg sweep``, ``lrpg evaluate``, ``lrpg reevaluate`` and ``lrpg report``:
+argument parsing only.
 
 Every subcommand turns its arguments into a call of :mod:`~lrpg.experiments.runner`,
 :mod:`~lrpg.experiments.train` or :mod:`~lrpg.experiments.report`; configuration errors are
@@ -192,6 +193,15 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reevaluate(args: argparse.Namespace) -> int:
+    from lrpg.experiments.reevaluate import reevaluate
+
+    results = reevaluate(args.dirs, args.out, args.overrides or [], progress=not args.no_progress)
+    for result in results:
+        print(f"{result['status']}: {result['run']}")
+    return 0
+
+
 def _report(args: argparse.Namespace) -> int:
     from lrpg.experiments.report import build_report
 
@@ -254,6 +264,22 @@ def register(subparsers: Any) -> None:
         "models, from a source you trust); without it nothing is unpickled",
     )
     evaluate.set_defaults(func=_guard(_evaluate))
+
+    reevaluate = subparsers.add_parser(
+        "reevaluate",
+        help="score the trained runs of sweeps again under a changed protocol, into --out",
+    )
+    reevaluate.add_argument("dirs", nargs="+", help="sweep (or run) directories, not written to")
+    reevaluate.add_argument("--out", required=True, help="directory of the re-evaluated runs")
+    reevaluate.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        metavar="protocol.KEY=VALUE",
+        help="a protocol change, e.g. protocol.deterministic=false (repeatable; only protocol.*)",
+    )
+    reevaluate.add_argument("--no-progress", action="store_true")
+    reevaluate.set_defaults(func=_guard(_reevaluate))
 
     report = subparsers.add_parser("report", help="tables and plots from sweep directories")
     report.add_argument("dirs", nargs="+", help="sweep (or run) directories")
