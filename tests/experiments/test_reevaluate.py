@@ -112,3 +112,18 @@ def test_a_copied_model_that_was_replaced_is_refused(sweep: Path, tmp_path: Path
     with pytest.raises(ValueError, match="other files"):
         reevaluate([sweep], out, ["protocol.n_episodes=2"])
     assert json.loads((sweep / f"{LAVAGAP}__ppo__s0" / "TRAINED").read_text())["files"]
+
+
+def test_a_marker_naming_a_file_outside_the_run_is_refused(sweep: Path, tmp_path: Path):
+    """A run directory from elsewhere cannot make the copy read or write outside the run."""
+    import shutil
+
+    source = tmp_path / "foreign"
+    shutil.copytree(sweep, source)
+    marker = source / f"{LAVAGAP}__ppo__s0" / "TRAINED"
+    payload = json.loads(marker.read_text())
+    payload["files"]["../../stolen"] = payload["files"]["model.zip"]
+    marker.write_text(json.dumps(payload))
+    with pytest.raises(ValueError, match="not a file name in the run"):
+        reevaluate([source], tmp_path / "out", ["protocol.deterministic=false"])
+    assert not (tmp_path / "out").exists() and not (tmp_path / "stolen").exists()

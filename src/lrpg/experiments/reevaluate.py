@@ -79,7 +79,12 @@ def _trained_runs(sources: Sequence[Path]) -> list[RunDir]:
 def _copied_files(run: RunDir) -> list[str]:
     """The files a trained run's ``TRAINED`` marker vouches for, and its training records."""
     marker = json.loads((run.path / TRAINED_MARKER).read_text())
-    files = list(marker.get("files", {}))
+    files = list(marker.get("files", {})) if isinstance(marker, dict) else []
+    for name in files:  # a marker from elsewhere must not steer the copy out of the run
+        if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name:
+            raise ValueError(
+                f"{str(run.path / TRAINED_MARKER)!r} lists {name!r}, not a file name in the run"
+            )
     extra = [TRAINED_MARKER, PROGRESS_FILE, TRAINING_STATE_FILE]
     return list(dict.fromkeys([*files, *extra]))
 
@@ -106,16 +111,17 @@ def reevaluate(
     out_dir = Path(out)
     plans = []
     for run in runs:  # everything is checked before anything is written
+        names = _copied_files(run)
         if problems := run.damaged(TRAINED_MARKER):
             raise ValueError(f"{str(run.path)!r}: {'; '.join(problems)}; not re-evaluated")
         try:
             config = RunConfig.from_dict(deep_merge(run.read_config(), {"protocol": changes}))
         except ValueError as error:
             raise ValueError(f"{str(run.path)!r} with the protocol changes: {error}") from None
-        plans.append((run, config, out_dir / run.path.name))
+        plans.append((run, config, out_dir / run.path.name, names))
     results = []
-    for run, config, target in plans:
-        files = [name for name in _copied_files(run) if (run.path / name).exists()]
+    for run, config, target, names in plans:
+        files = [name for name in names if (run.path / name).exists()]
         if (target / CONFIG_FILE).exists():
             differing = [
                 name
