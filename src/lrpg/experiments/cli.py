@@ -2,7 +2,8 @@
 argument parsing only.
 
 Every subcommand turns its arguments into a call of :mod:`~lrpg.experiments.runner`,
-:mod:`~lrpg.experiments.train` or :mod:`~lrpg.experiments.report`; configuration errors are
+:mod:`~lrpg.experiments.train`, :mod:`~lrpg.experiments.reevaluate` or
+:mod:`~lrpg.experiments.report`; configuration errors are
 printed as one line (``error: ...``) with exit code 2.
 """
 

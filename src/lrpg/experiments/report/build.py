@@ -46,9 +46,10 @@ def build_report(
     Files: ``summary.csv`` (every statistic of every method), ``entries.csv`` (one row per table
     entry), ``<table>.md/.tex/.csv`` per layout with data, ``report.md`` (all tables and the
     details), ``learning_<env>.png``, ``curves_<env>.png`` (evaluation during training,
-    :mod:`~lrpg.experiments.curves`), ``utility_robustness_<env>.png``, ``plateaus.md/.csv`` (where each method's training curve
-    plateaued, :mod:`~lrpg.experiments.report.plateau`) and, for a tolerance
-    sweep, ``tradeoff.md/.csv`` and ``tradeoff_<env>.png`` (:func:`tradeoff_table`).
+    :mod:`~lrpg.experiments.curves`), ``utility_robustness_<env>.png``, ``plateaus.md/.csv``
+    (where each method's training curve plateaued, :mod:`~lrpg.experiments.report.plateau`)
+    and, for a tolerance sweep, ``tradeoff.md/.csv`` and ``tradeoff_<env>.png``
+    (:func:`tradeoff_table`).
 
     :returns: ``{"markdown": report text, "files": [paths], "n_runs": int}``.
     """
