@@ -27,7 +27,8 @@ against the vanilla method of the family.
 
 The package has one module per job: :mod:`~lrpg.experiments.report.loading` (runs, episodes,
 training logs), :mod:`~lrpg.experiments.report.statistics` (scores, intervals, table entries,
-the trade-off table), :mod:`~lrpg.experiments.report.render` (Markdown, LaTeX, CSV),
+the trade-off table), :mod:`~lrpg.experiments.report.plateau` (where the training curves
+plateau, the ``converged`` preset's measurement), :mod:`~lrpg.experiments.report.render` (Markdown, LaTeX, CSV),
 :mod:`~lrpg.experiments.report.plots` and :mod:`~lrpg.experiments.report.build`
 (:func:`build_report`, what ``lrpg report`` runs). The paper's table layouts, columns and
 environment names are facts of :mod:`lrpg.experiments.paper`; the names below are re-exported here.
