@@ -401,7 +401,8 @@ def parse_override(text: str) -> tuple[str | None, list[str], Any]:
     return algo, path, value
 
 
-def _set_path(target: dict[str, Any], path: Sequence[str], value: Any) -> None:
+def set_path(target: dict[str, Any], path: Sequence[str], value: Any) -> None:
+    """Set ``target[path[0]][path[1]]... = value``, creating the mappings on the way."""
     node = target
     for part in path[:-1]:
         child = node.setdefault(part, {})
@@ -470,7 +471,7 @@ def resolve_run_config(
         algo, path, value = parse_override(text)
         if algo is not None and algo != spec.algo:
             continue
-        _set_path(config, path, value)
+        set_path(config, path, value)
     if config["protocol"].get("conditions") is None:
         config["protocol"]["conditions"] = paper_conditions(env_id)
     return RunConfig.from_dict(config)  # validated

@@ -32,6 +32,7 @@ from lrpg.experiments.rundir import (
     RunDir,
     atomic_write_yaml,
     config_record,
+    runs_under,
 )
 
 
@@ -40,7 +41,7 @@ def protocol_changes(overrides: Iterable[str]) -> dict[str, Any]:
 
     :raises ValueError: for an override outside ``protocol`` (it would change the training).
     """
-    from lrpg.experiments.config import deep_merge, parse_override
+    from lrpg.experiments.config import parse_override, set_path
 
     changes: dict[str, Any] = {}
     for text in overrides:
@@ -50,24 +51,14 @@ def protocol_changes(overrides: Iterable[str]) -> dict[str, Any]:
                 f"override {text!r}: lrpg reevaluate changes only the evaluation protocol "
                 "(protocol.KEY=VALUE); the models were trained with the rest of their config"
             )
-        change: Any = value
-        for part in reversed(path[1:]):
-            change = {part: change}
-        changes = deep_merge(changes, change)
+        set_path(changes, path[1:], value)
     if not changes:
         raise ValueError("lrpg reevaluate needs at least one --set protocol.KEY=VALUE")
     return changes
 
 
 def _trained_runs(sources: Sequence[Path]) -> list[RunDir]:
-    runs = []
-    for source in sources:
-        if not source.is_dir():
-            raise ValueError(f"{str(source)!r} is not a directory")
-        candidates = [source] if (source / CONFIG_FILE).exists() else sorted(source.iterdir())
-        runs += [
-            RunDir(p) for p in candidates if p.is_dir() and RunDir(p).state in ("trained", "done")
-        ]
+    runs = runs_under(sources, ("trained", "done"))
     if not runs:
         raise ValueError(f"no trained runs under {[str(s) for s in sources]}")
     names = [run.path.name for run in runs]

@@ -40,7 +40,7 @@ import socket
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -183,6 +183,26 @@ def machine_description() -> dict[str, Any]:
         "python": platform.python_version(),
         **packages,
     }
+
+
+def runs_under(
+    roots: Iterable[str | os.PathLike[str]], states: Collection[str] = ("done",)
+) -> list[RunDir]:
+    """The runs in one of ``states`` under sweep or run directories: a directory holding a
+    ``config.yaml`` is a run, any other is searched one level down (skipping names that start
+    with ``_``, such as ``_aborted/``), in name order.
+
+    :raises ValueError: for a root that is not a directory.
+    """
+    runs: list[RunDir] = []
+    for root in map(Path, roots):
+        if not root.is_dir():
+            raise ValueError(f"input {str(root)!r} is not a directory")
+        candidates = [root] if (root / CONFIG_FILE).exists() else sorted(root.iterdir())
+        for path in candidates:
+            if path.is_dir() and not path.name.startswith("_") and RunDir(path).state in states:
+                runs.append(RunDir(path))
+    return runs
 
 
 class RunDir:

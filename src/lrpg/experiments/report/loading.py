@@ -4,28 +4,20 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from lrpg.experiments.methods import get_method
-from lrpg.experiments.rundir import PROGRESS_FILE, RunDir
+from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, runs_under
 from lrpg.experiments.tolerances import run_tolerance, variant_name
 
 
 def find_runs(sweep_dirs: Iterable[str | os.PathLike[str]]) -> list[RunDir]:
-    """Complete runs (``DONE`` present) under the given sweep or run directories."""
-    runs: list[RunDir] = []
-    for root in map(Path, sweep_dirs):
-        if not root.is_dir():
-            raise ValueError(f"report input {str(root)!r} is not a directory")
-        candidates = [root] if RunDir(root).config_path.exists() else sorted(root.iterdir())
-        for path in candidates:
-            if path.is_dir() and not path.name.startswith("_") and RunDir(path).is_complete:
-                runs.append(RunDir(path))
-    return runs
+    """Complete runs (``DONE`` present) under the given sweep or run directories
+    (:func:`~lrpg.experiments.rundir.runs_under`)."""
+    return runs_under(sweep_dirs, ("done",))
 
 
 def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
