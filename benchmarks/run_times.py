@@ -1,0 +1,46 @@
+"""Training and evaluation times of committed runs, from their ``TRAINED`` and ``DONE`` markers:
+per method, the seeds' training wall and CPU seconds (a JAX cell trains its seeds in one program,
+so every seed records the cell's time) and the summed evaluation seconds. Used for the wall-time
+figures in results/README.md and docs/results.md::
+
+    .venv/bin/python benchmarks/run_times.py results/table1-lavagap-ppo-converged-500k
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+
+from lrpg.experiments.rundir import runs_under
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweeps", nargs="+")
+    args = parser.parse_args()
+    rows: dict[str, list[tuple[int, float, float, float]]] = defaultdict(list)
+    for run in runs_under(args.sweeps):
+        config = run.read_config()
+        trained = json.loads(run.file("TRAINED").read_text())
+        done = json.loads(run.file("DONE").read_text())
+        rows[f"{config['env_id']} {config['method']}"].append(
+            (
+                config["seed"],
+                trained.get("train_seconds", float("nan")),
+                trained.get("train_cpu_seconds", float("nan")),
+                done.get("eval_seconds", float("nan")),
+            )
+        )
+    for key, seeds in sorted(rows.items()):
+        seeds.sort()
+        print(
+            f"{key}: {len(seeds)} runs; training s per seed "
+            f"{[round(s[1]) for s in seeds]}, training CPU s {[round(s[2]) for s in seeds]}; "
+            f"evaluation s summed {sum(s[3] for s in seeds):.0f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
