@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import io
 import math
 import time
@@ -57,8 +58,9 @@ TRAINERS: tuple[str, ...] = ("sb3", "jax")
 #: rollouts per compiled call (a ``lax.scan`` over updates); progress is reported between calls
 CHUNK_UPDATES = 10
 
-#: seconds the first compiled call of a cell may take before it counts as hung; later calls
-#: may take ``HANG_FACTOR`` times the slowest call so far, but never less than ``MIN_HANG_S``
+#: seconds the first call of each compiled program of a cell (a chunk length, with or without
+#: SA-PPO's attack) may take before it counts as hung; later calls of it may take
+#: ``HANG_FACTOR`` times its slowest call so far, but never less than ``MIN_HANG_S``
 FIRST_CALL_HANG_S = 900.0
 HANG_FACTOR = 20.0
 MIN_HANG_S = 120.0
@@ -249,7 +251,7 @@ def train_cell(
     from lrpg.experiments.artifacts import write_training_state
     from lrpg.experiments.train import build_model, make_train_env
     from lrpg.jax.export import to_sb3
-    from lrpg.jax.onpolicy import OnPolicy
+    from lrpg.jax.onpolicy import OnPolicy, run_updates
 
     if not configs or len(configs) != len(runs):
         raise ValueError("train_cell needs one run directory per config, at least one")
@@ -267,20 +269,22 @@ def train_cell(
         per_update = train_config.n_steps * train_config.n_envs
         n_updates = -(-train_config.total_timesteps // per_update)
 
-        def run(state: Any, length: int) -> Any:
-            return jax.lax.scan(
-                lambda s, _: jax.vmap(trainer.update)(s), state, None, length=length
-            )
-
         compile_start = time.perf_counter()
         state = trainer.init_seeds(seeds)
-        compiled: dict[int, Any] = {}
         lengths = [CHUNK_UPDATES] * (n_updates // CHUNK_UPDATES)
         lengths += [n_updates % CHUNK_UPDATES] if n_updates % CHUNK_UPDATES else []
-        for length in sorted(set(lengths)):
-            compiled[length] = jax.jit(run, static_argnums=1).lower(state, length).compile()
+        boundaries = list(np.cumsum([0, *lengths]))
+        # a chunk inside SA-PPO's warm-up runs without the attack (the same updates, cheaper)
+        programs = [
+            (length, trainer.sa_off_through(int(end) * per_update))
+            for length, end in zip(lengths, boundaries[1:], strict=True)
+        ]
+        run = jax.jit(functools.partial(run_updates, trainer), static_argnums=(1, 2))
+        compiled = {
+            program: run.lower(state, *program).compile() for program in sorted(set(programs))
+        }
         compile_seconds = time.perf_counter() - compile_start
-        metrics_tree = compiled[lengths[0]].out_tree.children()[1]
+        metrics_tree = compiled[programs[0]].out_tree.children()[1]
         history: list[Any] = []
         done = 0
         checkpoints = resume_point(runs, seeds)
@@ -290,19 +294,22 @@ def train_cell(
             history.append(restored_metrics(metrics_tree, checkpoints))
         bar = _bar(n_updates * per_update, progress, f"jax x{len(seeds)}")
         bar.update(done * per_update)
-        slowest = 0.0
+        slowest: dict[tuple[int, bool], float] = {}  # per program: a warm-up chunk is quicker
         written: list[int] = []  # the steps of the checkpoints this call wrote
-        boundaries = list(np.cumsum([0, *lengths]))
         if done not in boundaries:
             raise ValueError(f"a JAX checkpoint at update {done} is not at a chunk boundary")
-        for length in lengths[boundaries.index(done) :]:
+        for program in programs[boundaries.index(done) :]:
+            length = program[0]
             timeout = (
-                FIRST_CALL_HANG_S if slowest == 0.0 else max(MIN_HANG_S, HANG_FACTOR * slowest)
+                max(MIN_HANG_S, HANG_FACTOR * slowest[program])
+                if program in slowest
+                else FIRST_CALL_HANG_S
             )
             call_start = time.perf_counter()
-            state, metrics = run_guarded(compiled[length], state, timeout)
+            state, metrics = run_guarded(compiled[program], state, timeout)
             history.append(jax.device_get(metrics))
-            slowest = max(slowest, time.perf_counter() - call_start)
+            elapsed = time.perf_counter() - call_start
+            slowest[program] = max(slowest.get(program, 0.0), elapsed)
             done += length
             write_cell_checkpoints(runs, seeds, state, history, done)
             written.append(int(done * per_update))

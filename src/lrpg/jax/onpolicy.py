@@ -343,9 +343,36 @@ class OnPolicy:
         lex = jlex.maybe_step(c.lexicographic, state.lex, k1, has_k1, active)
         return state._replace(lex=lex, episode_count_seen=state.episode_count)
 
-    def update(self, state: TrainState) -> tuple[TrainState, Metrics]:
-        """One rollout and one ``train()`` (see the module docstring)."""
+    def sa_off_through(self, num_timesteps: int) -> bool:
+        """Whether SA-PPO's regulariser is off in every update whose rollout ends at or before
+        ``num_timesteps`` steps (the warm-up, or ``kappa == 0``), so that those updates may skip
+        the attack: ``update(state, skip_sa_attack=True)`` computes the same thing without it.
+
+        The warm-up test is :func:`lrpg.jax.lexicographic.robust_active` itself, evaluated on
+        the count, so it agrees with the one inside the program at every step.
+        """
+        c = self.config
+        if c.sa is None:
+            return False
+        if c.sa.kappa <= 0.0:
+            return True
+        count = jnp.asarray(num_timesteps, dtype=jnp.int32)
+        return not bool(jlex.robust_active(c.lexicographic, count, c.total_timesteps))
+
+    def update(self, state: TrainState, skip_sa_attack: bool = False) -> tuple[TrainState, Metrics]:
+        """One rollout and one ``train()`` (see the module docstring).
+
+        :param skip_sa_attack: a static promise, for SA-PPO, that its regulariser is off in this
+            update (:meth:`sa_off_through`): the SGLD attack, which costs far more than the rest
+            of the update and whose term would be multiplied away, is not computed, and ``x``
+            itself stands in for ``x_adv`` in the loss's joint pass (the same shapes, so the
+            same arithmetic on ``x``; the attack ran at radius ~0 there anyway). Parameters,
+            optimiser state, random keys and metrics are equal to the bit with and without it
+            (``tests/jax/test_sa_warmup_skip.py``).
+        """
         c, net, tx = self.config, self.net, self.tx
+        if skip_sa_attack and c.sa is None:
+            raise ValueError("skip_sa_attack applies to SA-PPO only (config.sa is None)")
         key, key_rollout, key_epochs = jax.random.split(state.key, 3)
         state, traj = self.rollout(state._replace(key=key), key_rollout)
         last_values = net.apply(state.params, state.obs)[1]
@@ -389,6 +416,8 @@ class OnPolicy:
             disturbed = None
             if c.robust is not None:
                 disturbed = losses.disturb(c.robust, key, batch.observations)
+            elif skip_sa_attack:  # a stand-in of x_adv's shape: its term is multiplied away
+                disturbed = jax.lax.stop_gradient(jnp.asarray(batch.observations, jnp.float32))
             elif sa is not None:  # x_adv of the current parameters, held fixed
                 disturbed = kl_attack(
                     net,
@@ -449,6 +478,17 @@ def _compiled_inits(trainer: OnPolicy) -> tuple[Any, Any]:
     return jax.jit(trainer.net.init), jax.jit(jax.vmap(trainer.init))
 
 
+def run_updates(
+    trainer: OnPolicy, state: TrainState, length: int, skip_sa_attack: bool = False
+) -> tuple[TrainState, Metrics]:
+    """``length`` updates of every seed (``vmap``) in one ``lax.scan``: the body that
+    :func:`train` and the experiments' cell trainer compile, once per static ``length`` and
+    ``skip_sa_attack`` (true only for chunks inside SA-PPO's warm-up,
+    :meth:`OnPolicy.sa_off_through`)."""
+    update = jax.vmap(functools.partial(trainer.update, skip_sa_attack=skip_sa_attack))
+    return jax.lax.scan(lambda s, _: update(s), state, None, length=length)
+
+
 def train(
     config: TrainConfig,
     seeds: list[int] | np.ndarray,
@@ -470,15 +510,13 @@ def train(
         n_updates = -(-config.total_timesteps // per_update)
     state = trainer.init_seeds(seeds)
 
-    def run(state: TrainState, length: int) -> tuple[TrainState, Metrics]:
-        return jax.lax.scan(lambda s, _: jax.vmap(trainer.update)(s), state, None, length=length)
-
-    run_jit = jax.jit(run, static_argnums=1)
+    run_jit = jax.jit(functools.partial(run_updates, trainer), static_argnums=(1, 2))
     history = []
     done = 0
     while done < n_updates:
         length = min(chunk, n_updates - done)
-        state, metrics = run_jit(state, length)
+        skip = trainer.sa_off_through((done + length) * per_update)
+        state, metrics = run_jit(state, length, skip)
         history.append(metrics)
         done += length
         if callback is not None:
