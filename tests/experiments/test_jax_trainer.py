@@ -245,3 +245,45 @@ def jax_trainer_weights(run: RunDir) -> dict:
 
     model = load_model(run.read_config(), run)
     return {k: v.detach().numpy() for k, v in model.policy.state_dict().items()}
+
+
+@pytest.mark.slow
+def test_an_sappo_cell_skips_the_attack_in_its_warm_up_and_trains_the_same_agents(
+    tmp_path, monkeypatch
+):
+    """Chunks of one update: the first (256 steps, inside the warm-up's 1/3 of 768) runs the
+    program without SA-PPO's attack; one chunk of all three cannot. Same weights, same log."""
+    from lrpg.experiments.runner import run_name
+
+    overrides = [*TINY, "n_timesteps=768"]  # 3 updates of 256 steps
+    configs = [resolve_run_config("sa_ppo_k1", ENV, seed, "quick", overrides) for seed in (0, 1)]
+
+    def train(root: Path, chunk: int) -> list[RunDir]:
+        monkeypatch.setattr(jax_trainer, "CHUNK_UPDATES", chunk)
+        runs = [RunDir(root / run_name("sa_ppo_k1", ENV, c.seed)) for c in configs]
+        for run, config in zip(runs, configs, strict=True):
+            run.path.mkdir(parents=True, exist_ok=True)
+            run.claim(config)
+        timings = jax_trainer.train_cell(configs, runs)
+        assert timings[0]["checkpoints"] == ([256, 512, 768] if chunk == 1 else [768])
+        return runs
+
+    from lrpg.jax.onpolicy import OnPolicy
+
+    compiled: list[tuple[int, bool]] = []  # what train_cell asked: (steps, skip the attack)
+
+    asked = OnPolicy.sa_off_through
+
+    def recording(self, num_timesteps):  # noqa: ANN001, ANN202
+        compiled.append((num_timesteps, asked(self, num_timesteps)))
+        return compiled[-1][1]
+
+    monkeypatch.setattr(OnPolicy, "sa_off_through", recording)
+    chunked = train(tmp_path / "chunked", chunk=1)
+    assert compiled == [(256, True), (512, False), (768, False)]
+    whole = train(tmp_path / "whole", chunk=3)
+    for a, b in zip(chunked, whole, strict=True):
+        assert a.file("progress.csv").read_text() == b.file("progress.csv").read_text()
+        weights_a, weights_b = jax_trainer_weights(a), jax_trainer_weights(b)
+        for name in weights_a:
+            assert (weights_a[name] == weights_b[name]).all(), name
