@@ -1,5 +1,3 @@
-import sys
+from lrpg.cli import entry
 
-from lrpg.cli import main
-
-sys.exit(main())
+entry()

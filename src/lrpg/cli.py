@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -52,5 +53,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     return int(args.func(args) or 0)
 
 
+#: the exit code after Ctrl-C (128 + SIGINT, as shells report it)
+EXIT_INTERRUPTED = 130
+
+
+def entry() -> None:
+    """The ``lrpg`` console script (and ``python -m lrpg``): :func:`main`, then exit.
+
+    After Ctrl-C (exit code 130) the process ends at once, skipping the interpreter's exit
+    handlers: they would wait for work already interrupted, such as a JAX cell's compiled call
+    still in flight (up to one chunk of updates, minutes for SA-PPO; its result is not kept)
+    or the process pool's bookkeeping. Every file a run keeps is written atomically before
+    that point, and the run locks are released by the kernel.
+    """
+    code = main()
+    if code == EXIT_INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

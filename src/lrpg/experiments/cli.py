@@ -14,6 +14,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from lrpg.cli import EXIT_INTERRUPTED
+
 
 def _seeds(text: str) -> list[int]:
     """``0-2`` -> [0, 1, 2]; ``0,3,7`` -> [0, 3, 7]; anything else is a ``ValueError`` that
@@ -46,10 +48,6 @@ def _names(text: str, option: str = "--methods") -> list[str]:
     if not names:
         raise ValueError(f"{option} {text!r} names nothing; expected comma-separated names")
     return names
-
-
-#: the exit code after Ctrl-C (128 + SIGINT, as shells report it)
-EXIT_INTERRUPTED = 130
 
 
 def _guard(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
