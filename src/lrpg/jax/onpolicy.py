@@ -17,7 +17,9 @@ One :func:`OnPolicy.update` is one iteration of SB3's ``OnPolicyAlgorithm.learn`
    (:mod:`lrpg.jax.optim`); with ``k1_estimate="surrogate"`` the PB-LRL step follows each.
    SA-PPO (``config.sa``): each minibatch's ``x_adv`` comes from the SGLD KL attack on the
    current parameters (:func:`lrpg.jax.attacks.kl_attack`) and the loss adds
-   ``kappa * KL(pi(x) || pi(x_adv))`` after the warm-up (:meth:`lrpg.SAPPO.lrpg_terms`).
+   ``kappa * KL(pi(x) || pi(x_adv))`` after the warm-up (:meth:`lrpg.SAPPO.lrpg_terms`);
+   chunks of updates wholly inside the warm-up are compiled without the attack
+   (:func:`run_updates`, ``skip_sa_attack``), with the same result.
 
 Everything is a pure function of a :class:`TrainState` pytree, so ``jax.vmap`` trains several
 seeds in one program (:func:`train`). Not supported (and refused): ``target_kl``, learning-rate
