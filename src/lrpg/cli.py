@@ -63,8 +63,9 @@ def entry() -> None:
     After Ctrl-C (exit code 130) the process ends at once, skipping the interpreter's exit
     handlers: they would wait for work already interrupted, such as a JAX cell's compiled call
     still in flight (up to one chunk of updates, minutes for SA-PPO; its result is not kept)
-    or the process pool's bookkeeping. Every file a run keeps is written atomically before
-    that point, and the run locks are released by the kernel.
+    or the process pool's bookkeeping. What resuming relies on (markers, models, checkpoints)
+    is written atomically before that point, an interrupted run's other files are archived
+    and redone on resume anyway, and the run locks are released by the kernel.
     """
     code = main()
     if code == EXIT_INTERRUPTED:
