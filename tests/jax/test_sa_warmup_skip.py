@@ -23,7 +23,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from lrpg.jax import lexicographic as jlex  # noqa: E402
 from lrpg.jax import losses  # noqa: E402
-from lrpg.jax.onpolicy import OnPolicy, TrainConfig, train  # noqa: E402
+from lrpg.jax.onpolicy import OnPolicy, TrainConfig, run_updates, train  # noqa: E402
 from lrpg.lexicographic import LexicographicConfig  # noqa: E402
 
 ENV_ID = "MiniGrid-LavaGapS6-v0"
@@ -92,3 +92,17 @@ def test_training_across_the_warm_up_end_is_unchanged_by_the_chunking() -> None:
     assert_trees_equal(one_state, split_state)
     assert_trees_equal(one_metrics, split_metrics)
     assert np.all(np.asarray(one_metrics.loss.robust_loss)[4:] > 0)  # the attack after it
+
+
+def test_the_skipping_program_leaves_the_attack_out() -> None:
+    """The attack is an SGLD ``fori_loop`` (``while`` loops in the lowered program): the program
+    of a warm-up chunk with the skip has fewer of them than the one without, so the skip does
+    take the attack out (lowered, not compiled)."""
+    trainer = OnPolicy(sappo(warmup_fraction=1.0))
+    state = trainer.init_seeds([0])
+
+    def whiles(skip: bool) -> int:
+        lowered = jax.jit(lambda s: run_updates(trainer, s, 1, skip)).lower(state)
+        return lowered.as_text().count("stablehlo.while")
+
+    assert whiles(True) < whiles(False)
