@@ -251,7 +251,7 @@ def train_cell(
     from lrpg.experiments.artifacts import write_training_state
     from lrpg.experiments.train import build_model, make_train_env
     from lrpg.jax.export import to_sb3
-    from lrpg.jax.onpolicy import OnPolicy, run_updates
+    from lrpg.jax.onpolicy import OnPolicy, chunk_plan, run_updates
 
     if not configs or len(configs) != len(runs):
         raise ValueError("train_cell needs one run directory per config, at least one")
@@ -271,14 +271,9 @@ def train_cell(
 
         compile_start = time.perf_counter()
         state = trainer.init_seeds(seeds)
-        lengths = [CHUNK_UPDATES] * (n_updates // CHUNK_UPDATES)
-        lengths += [n_updates % CHUNK_UPDATES] if n_updates % CHUNK_UPDATES else []
-        boundaries = list(np.cumsum([0, *lengths]))
         # a chunk inside SA-PPO's warm-up runs without the attack (the same updates, cheaper)
-        programs = [
-            (length, trainer.sa_off_through(int(end) * per_update))
-            for length, end in zip(lengths, boundaries[1:], strict=True)
-        ]
+        programs = chunk_plan(trainer, n_updates, CHUNK_UPDATES)
+        boundaries = list(np.cumsum([0, *(length for length, _ in programs)]))
         run = jax.jit(functools.partial(run_updates, trainer), static_argnums=(1, 2))
         compiled = {
             program: run.lower(state, *program).compile() for program in sorted(set(programs))

@@ -491,6 +491,19 @@ def run_updates(
     return jax.lax.scan(lambda s, _: update(s), state, None, length=length)
 
 
+def chunk_plan(trainer: OnPolicy, n_updates: int, chunk: int) -> list[tuple[int, bool]]:
+    """The compiled calls that train ``n_updates`` updates from step 0: per call, ``(length,
+    skip_sa_attack)`` for :func:`run_updates`, calls of ``chunk`` updates and a shorter last
+    one, the attack skipped in those wholly inside SA-PPO's warm-up."""
+    per_update = trainer.config.n_steps * trainer.config.n_envs
+    plan, done = [], 0
+    while done < n_updates:
+        length = min(chunk, n_updates - done)
+        done += length
+        plan.append((length, trainer.sa_off_through(done * per_update)))
+    return plan
+
+
 def train(
     config: TrainConfig,
     seeds: list[int] | np.ndarray,
@@ -514,13 +527,9 @@ def train(
 
     run_jit = jax.jit(functools.partial(run_updates, trainer), static_argnums=(1, 2))
     history = []
-    done = 0
-    while done < n_updates:
-        length = min(chunk, n_updates - done)
-        skip = trainer.sa_off_through((done + length) * per_update)
-        state, metrics = run_jit(state, length, skip)
+    for program in chunk_plan(trainer, n_updates, chunk):
+        state, metrics = run_jit(state, *program)
         history.append(metrics)
-        done += length
         if callback is not None:
             callback(metrics)
     return state, jax.tree.map(lambda *m: jnp.concatenate(m), *history)
