@@ -1,6 +1,7 @@
 """When each agent of committed sweeps learned: the first step at which its training return
-(``rollout/ep_rew_mean`` in ``progress.csv``) exceeded a threshold, and its final training
-return; for the statements on slow learners beside the report's median plateaus::
+(``rollout/ep_rew_mean`` in ``progress.csv``, as the report's learning curves read it) exceeded
+a threshold, its peak and its final training return; for the statements on slow learners and
+collapsed agents beside the report's median plateaus::
 
     .venv/bin/python benchmarks/learning_onsets.py results/table1-lavacrossing-ppo-2m --above 0.5
 """
@@ -11,11 +12,27 @@ import argparse
 
 import pandas as pd
 
-from lrpg.experiments.report.loading import find_runs
-from lrpg.experiments.rundir import PROGRESS_FILE
+from lrpg.experiments.report.loading import find_runs, learning_curves
 
-RETURN = "rollout/ep_rew_mean"
-STEPS = "time/total_timesteps"
+
+def onsets(curves: pd.DataFrame, above: float) -> pd.DataFrame:
+    """Per (env_id, method, seed), from :func:`~lrpg.experiments.report.loading.learning_curves`:
+    the first timestep with a return above ``above`` (NaN if never), the peak return and its
+    timestep, and the final return."""
+    keys = ["env_id", "method", "seed"]
+    curves = curves.sort_values([*keys, "timesteps"])
+    per_agent = curves.groupby(keys)
+    peaks = curves.loc[per_agent["return"].idxmax()].set_index(keys)
+    return pd.DataFrame(
+        {
+            f"first step above {above}": curves[curves["return"] > above]
+            .groupby(keys)["timesteps"]
+            .min(),
+            "peak training return": peaks["return"],
+            "peak step": peaks["timesteps"],
+            "final training return": per_agent["return"].last(),
+        }
+    )
 
 
 def main() -> int:
@@ -23,23 +40,8 @@ def main() -> int:
     parser.add_argument("sweeps", nargs="+")
     parser.add_argument("--above", type=float, default=0.5, help="training-return threshold")
     args = parser.parse_args()
-    rows = []
-    for run in find_runs(args.sweeps):
-        info = run.read_evaluation()["run"]
-        progress = pd.read_csv(run.path / PROGRESS_FILE)
-        crossed = progress[progress[RETURN] > args.above]
-        rows.append(
-            {
-                "env_id": info["env_id"],
-                "method": info["method"],
-                "seed": info["seed"],
-                f"first step above {args.above}": int(crossed[STEPS].iloc[0])
-                if len(crossed)
-                else None,
-                "final training return": round(float(progress[RETURN].iloc[-1]), 2),
-            }
-        )
-    print(pd.DataFrame(rows).sort_values(["env_id", "method", "seed"]).to_string(index=False))
+    table = onsets(learning_curves(find_runs(args.sweeps)), args.above)
+    print(table.round(2).to_string())
     return 0
 
 
