@@ -225,6 +225,9 @@ def test_summary_matches_numpy_on_random_returns(clean, noisy):
     )
     assert summary.loc["T1", "regret_high"] <= regrets.max() + 1e-12
     assert summary.loc["clean", "regret"] == pytest.approx(0.0, abs=1e-12)
+    # the median's bootstrap interval lies between the smallest and largest agent
+    low, high = summary.loc["T1", "median_low"], summary.loc["T1", "median_high"]
+    assert noisy_means.min() - 1e-12 <= low <= high <= noisy_means.max() + 1e-12
 
 
 def test_table4_layout_for_continuous_control(tmp_path: Path):

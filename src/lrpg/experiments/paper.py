@@ -21,6 +21,8 @@ methods, columns and labels       Tables 1 and 4 and Appendix C's tables (PPO, L
                                   LR-SAC(K_T^u/K_T^g))
 table layouts                     Table 1 (discrete), Appendix C.1 (adversarial), Table 4
                                   (continuous)
+reported scores (median ± std)    Appendix C.1's extended table (which holds Table 1's rows)
+                                  and Table 4, in ``configs/paper_results.yaml``
 ================================  ============================================================
 
 A condition name becomes a disturbance in exactly one function, :func:`perturbation`; the
@@ -35,8 +37,10 @@ the library's user-facing defaults (``lrpg.disturbances.evaluation_protocol``,
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
+from importlib import resources
 from typing import Any
 
 # ----------------------------------------------------------------------------------------------
@@ -392,3 +396,53 @@ LAYOUTS: tuple[TableLayout, ...] = (
         ("ppo", "sac"),
     ),
 )
+
+
+# ----------------------------------------------------------------------------------------------
+# the scores the paper reports (Appendix C.1's extended table, Table 4)
+# ----------------------------------------------------------------------------------------------
+
+PAPER_RESULTS_FILE = "paper_results.yaml"
+
+#: half the last printed digit of the paper's entries (two decimals throughout): a reported 0.95
+#: stands for any median in [0.945, 0.955]
+PAPER_ROUNDING: float = 0.005
+
+
+@dataclass(frozen=True)
+class PaperScore:
+    """One entry of the paper's tables: the median over its agents ± the std across them."""
+
+    median: float
+    std: float
+
+
+@functools.cache
+def paper_scores() -> dict[tuple[str, str, str], PaperScore]:
+    """The paper's reported entries, ``(env_id, condition, column) -> PaperScore``: every
+    MiniGrid entry of Appendix C.1's extended table (Table 1's entries are the same numbers)
+    and every entry of Table 4, as transcribed in ``configs/paper_results.yaml``.
+
+    :raises ValueError: when the file names an environment, condition or column the tables do
+        not have, or an entry is not ``[median, std]`` with std >= 0 (a damaged install).
+    """
+    import yaml
+
+    text = resources.files("lrpg.experiments").joinpath("configs", PAPER_RESULTS_FILE).read_text()
+    columns = {column for family in TABLE_COLUMNS.values() for column in family}
+    scores: dict[tuple[str, str, str], PaperScore] = {}
+    for env_id, rows in yaml.safe_load(text).items():
+        if env_id not in PAPER_ENV_IDS:
+            raise ValueError(f"{PAPER_RESULTS_FILE}: {env_id!r} is not one of the paper's envs")
+        for condition, entries in rows.items():
+            validate_conditions([condition])
+            for column, value in entries.items():
+                if column not in columns:
+                    raise ValueError(f"{PAPER_RESULTS_FILE}: unknown column {column!r}")
+                if not (isinstance(value, list) and len(value) == 2 and float(value[1]) >= 0):
+                    raise ValueError(
+                        f"{PAPER_RESULTS_FILE}: {env_id} {condition} {column}: expected "
+                        f"[median, std >= 0], got {value!r}"
+                    )
+                scores[(env_id, condition, column)] = PaperScore(float(value[0]), float(value[1]))
+    return scores

@@ -11,6 +11,9 @@ Statistics per table entry (environment, method, condition), over the agents (se
   attack), and its score under each condition, so that a row shows one agent
   (:func:`~lrpg.experiments.report.statistics.median_agent`). The authors' LRPG code takes
   ``median`` (per entry); both are reported (Details table, ``entries.csv``);
+* ``[median_low, median_high]``: the 95% stratified-bootstrap percentile interval of
+  ``median`` (resampling agents), which ``paper_comparison.md`` holds against the paper's
+  reported median (:func:`~lrpg.experiments.report.statistics.paper_comparison`);
 * ``iqm`` with ``[iqm_low, iqm_high]``: rliable's interquartile mean of the agents' means with a
   95% stratified-bootstrap percentile interval;
 * ``regret`` with ``[regret_low, regret_high]``: the robustness regret rho(pi, T) = J(pi) -
@@ -59,11 +62,17 @@ from lrpg.experiments.report.plots import (
     plot_tradeoff,
     plot_utility_robustness,
 )
-from lrpg.experiments.report.render import render_details, render_table, render_tradeoff
+from lrpg.experiments.report.render import (
+    render_details,
+    render_paper_comparison,
+    render_table,
+    render_tradeoff,
+)
 from lrpg.experiments.report.statistics import (
     ENTRY_KEYS,
     agent_scores,
     median_agent,
+    paper_comparison,
     summarize,
     table_entries,
     tradeoff_conditions,
@@ -79,6 +88,7 @@ __all__ = [
     "TableLayout",
     "agent_scores",
     "median_agent",
+    "paper_comparison",
     "build_report",
     "env_stem",
     "find_runs",
@@ -90,6 +100,7 @@ __all__ = [
     "plot_tradeoff",
     "plot_utility_robustness",
     "render_details",
+    "render_paper_comparison",
     "render_table",
     "render_tradeoff",
     "summarize",

@@ -24,8 +24,14 @@ from lrpg.experiments.report.plots import (
     plot_tradeoff,
     plot_utility_robustness,
 )
-from lrpg.experiments.report.render import render_details, render_table, render_tradeoff
+from lrpg.experiments.report.render import (
+    render_details,
+    render_paper_comparison,
+    render_table,
+    render_tradeoff,
+)
 from lrpg.experiments.report.statistics import (
+    paper_comparison,
     summarize,
     table_entries,
     tradeoff_table,
@@ -47,9 +53,10 @@ def build_report(
     entry), ``<table>.md/.tex/.csv`` per layout with data, ``report.md`` (all tables and the
     details), ``learning_<env>.png``, ``curves_<env>.png`` (evaluation during training,
     :mod:`~lrpg.experiments.curves`), ``utility_robustness_<env>.png``, ``plateaus.md/.csv``
-    (where each method's training curve plateaued, :mod:`~lrpg.experiments.report.plateau`)
-    and, for a tolerance sweep, ``tradeoff.md/.csv`` and ``tradeoff_<env>.png``
-    (:func:`tradeoff_table`).
+    (where each method's training curve plateaued, :mod:`~lrpg.experiments.report.plateau`),
+    ``paper_comparison.md/.csv`` (every entry the paper reports too, beside its number,
+    :func:`~lrpg.experiments.report.statistics.paper_comparison`) and, for a tolerance sweep,
+    ``tradeoff.md/.csv`` and ``tradeoff_<env>.png`` (:func:`tradeoff_table`).
 
     :returns: ``{"markdown": report text, "files": [paths], "n_runs": int}``.
     """
@@ -86,6 +93,13 @@ def build_report(
         text = render_tradeoff(tradeoff, fmt)
         if text is not None:
             write(f"tradeoff.{fmt}", text)
+            if fmt == "md":
+                sections.append(text)
+    comparison = paper_comparison(entries)
+    for fmt in ("md", "csv"):
+        text = render_paper_comparison(comparison, fmt)
+        if text is not None:
+            write(f"paper_comparison.{fmt}", text)
             if fmt == "md":
                 sections.append(text)
     sections += [

@@ -136,6 +136,39 @@ def render_details(entries: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def render_paper_comparison(table: pd.DataFrame, fmt: str) -> str | None:
+    """A :func:`~lrpg.experiments.report.statistics.paper_comparison` as Markdown (``md``) or
+    CSV (``csv``, the table itself); None when no measured entry is one the paper reports."""
+    if table.empty:
+        return None
+    if fmt == "csv":
+        return table.to_csv(index=False)
+    if fmt != "md":
+        raise ValueError(f"fmt={fmt!r} is unknown; expected 'md' or 'csv'")
+    counts = table["verdict"].value_counts()
+    summary = ", ".join(
+        f"{counts.get(v, 0)} {v}" for v in ("consistent", "ours higher", "ours lower")
+    )
+    lines = [
+        "**Beside the paper** (median ± std across agents, ours with the 95% bootstrap interval "
+        "of the median; the verdict says whether the paper's median, to its printed precision, "
+        f"lies in that interval; {len(table)} entries: {summary})",
+        "",
+        "| env | noise | method | n | ours: median ± std [95% CI] | paper | ours - paper "
+        "| verdict |",
+        "|---|---|---|---:|---:|---:|---:|---|",
+    ]
+    for r in table.to_dict("records"):
+        lines.append(
+            f"| {ENV_SHORT.get(r['env_id'], r['env_id'])} | {condition_label(r['condition'])} "
+            f"| {COLUMN_LABELS[r['column']][0]} | {r['n_agents']} "
+            f"| {r['median']:.2f} ± {r['std']:.3f} [{r['median_low']:.2f}, {r['median_high']:.2f}] "
+            f"| {r['paper_median']:.2f} ± {r['paper_std']:.3f} | {r['difference']:+.2f} "
+            f"| {r['verdict']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _interval_text(point: float, low: float, high: float) -> str:
     return "–" if np.isnan(point) else f"{point:.3f} [{low:.3f}, {high:.3f}]"
 

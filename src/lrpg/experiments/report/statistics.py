@@ -18,8 +18,10 @@ from lrpg.experiments.paper import (
     ATTACK_PREFIX,
     CONTINUOUS_ENV_IDS,
     MINIGRID_ENV_IDS,
+    PAPER_ROUNDING,
     TABLE_COLUMNS,
     attack_eps,
+    paper_scores,
 )
 
 ENTRY_KEYS = ("env_id", "column", "condition")
@@ -63,10 +65,16 @@ def _interval(
     values: np.ndarray, aggregate: str, reps: int, seed: int
 ) -> tuple[float, float, float]:
     """rliable point estimate and 95% stratified-bootstrap percentile interval of ``values``
-    (agents; one task) under ``aggregate`` (``iqm`` or ``mean``)."""
+    (agents; one task) under ``aggregate`` (``iqm``, ``mean`` or ``median``)."""
     from lrpg.experiments._rliable import library, metrics
 
-    func = {"iqm": metrics.aggregate_iqm, "mean": metrics.aggregate_mean}[aggregate]
+    func = {
+        "iqm": metrics.aggregate_iqm,
+        "mean": metrics.aggregate_mean,
+        # over the agents: rliable's aggregate_median is the median over tasks of the mean
+        # over runs, the mean here
+        "median": lambda s: float(np.median(s)),
+    }[aggregate]
     scores = {"x": np.asarray(values, dtype=float).reshape(-1, 1)}
     with warnings.catch_warnings(), _numpy_global_seed(seed):
         # arch warns that rliable's random_state= will change meaning; the draws are the same
@@ -114,6 +122,7 @@ def summarize(episodes: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.Dat
     ):
         values = group["score"].to_numpy()
         iqm, iqm_low, iqm_high = _interval(values, "iqm", reps, seed)
+        _, median_low, median_high = _interval(values, "median", reps, seed)
         row: dict[str, Any] = {
             "env_id": env_id,
             "method": method,
@@ -122,6 +131,8 @@ def summarize(episodes: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.Dat
             "condition": condition,
             "n_agents": int(len(values)),
             "median": float(np.median(values)),
+            "median_low": median_low,
+            "median_high": median_high,
             "std": float(np.std(values)),
             "iqm": iqm,
             "iqm_low": iqm_low,
@@ -157,6 +168,48 @@ def table_entries(summary: pd.DataFrame) -> pd.DataFrame:
         shown = group["median"].round(2)
         entries.loc[group.index[shown == shown.max()], "best"] = True
     return _paper_order(entries)
+
+
+def paper_comparison(entries: pd.DataFrame) -> pd.DataFrame:
+    """The measured table entries that the paper reports too, beside the paper's numbers.
+
+    One row per entry of ``entries`` (:func:`table_entries`) found in
+    :func:`~lrpg.experiments.paper.paper_scores`, in the tables' order: ``env_id, condition,
+    column, method, n_agents, median, std, median_low, median_high`` (ours: the median over
+    agents, its 95% bootstrap interval), ``paper_median, paper_std``, ``difference`` (ours -
+    paper) and ``verdict``: ``consistent`` when the paper's median, widened by its rounding
+    (:data:`~lrpg.experiments.paper.PAPER_ROUNDING`), meets our interval, else ``ours higher``
+    or ``ours lower``. The verdict is about our agents only: the paper prints no interval, so its
+    own median's sampling error is not counted, and a difference just outside our interval may
+    still be within the paper's noise.
+    """
+    reported = paper_scores()
+    rows: list[dict[str, Any]] = []
+    for e in entries.to_dict("records"):
+        paper = reported.get((e["env_id"], e["condition"], e["column"]))
+        if paper is None:
+            continue
+        if e["median_low"] > paper.median + PAPER_ROUNDING:
+            verdict = "ours higher"
+        elif e["median_high"] < paper.median - PAPER_ROUNDING:
+            verdict = "ours lower"
+        else:
+            verdict = "consistent"
+        rows.append(
+            {
+                **{k: e[k] for k in ("env_id", "condition", "column", "method", "n_agents")},
+                **{k: e[k] for k in ("median", "std", "median_low", "median_high")},
+                "paper_median": paper.median,
+                "paper_std": paper.std,
+                "difference": e["median"] - paper.median,
+                "verdict": verdict,
+            }
+        )
+    columns = [
+        "env_id", "condition", "column", "method", "n_agents", "median", "std", "median_low",
+        "median_high", "paper_median", "paper_std", "difference", "verdict",
+    ]  # fmt: skip
+    return pd.DataFrame(rows, columns=columns)
 
 
 def _condition_rank(name: str) -> float:
