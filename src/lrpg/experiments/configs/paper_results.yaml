@@ -4,8 +4,9 @@
 # T_adv^2 with the same numbers and adds T_adv^0.5 and T_adv^1), the continuous ones from Table 4
 # (label tab:4).
 #
-# environment id -> condition -> table column -> [median, std]: the paper's "median ± std" over
-# its 10 agents (docs/design-notes.md on what the median is). Columns are the report's
+# environment id -> condition -> table column -> [median, std]: the paper's entry, read as its
+# median over agents ± the std across them (Section 6: 10 agents, "scores of the median agent";
+# docs/design-notes.md on what the median is). Columns are the report's
 # (lrpg.experiments.paper.TABLE_COLUMNS); sa_ppo is the paper's SA-PPO column (best kappa).
 # Read by lrpg.experiments.paper.paper_scores; `lrpg report` puts them beside the measured
 # entries (paper_comparison.md).

@@ -36,8 +36,9 @@ converged:
     curve plateaued at 131k). Every other budget stays the paper's, either because its curves
     plateaued within it (A2C on LavaGap by 0.53M of 2M, PPO on Dynamic-Obstacles by 0.40M of
     0.8M; PPO and LR-PPO(K_T^u) on LavaCrossing by 1.07M and 1.03M of 2M, just past the half,
-    kept since every agent had learned and levelled off) or because the method did not learn at all in them (A2C on
-    LavaCrossing and on Dynamic-Obstacles in the paper's 2M and 8M steps).
+    kept since every agent had learned and levelled off) or because the method did not learn
+    at all in them (A2C on LavaCrossing and on Dynamic-Obstacles in the paper's 2M and 8M
+    steps).
   methods: [ppo, lr_ppo_ku, lr_ppo_kg, sa_ppo, a2c, lr_a2c_ku, lr_a2c_kg, lr_a2c_kd]
   envs: [MiniGrid-LavaGapS6-v0, MiniGrid-LavaCrossingS9N1-v0, MiniGrid-Dynamic-Obstacles-6x6-v0]
   seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
