@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -81,27 +82,25 @@ def build_report(
     write("summary.csv", summary.to_csv(index=False))
     write("entries.csv", entries.to_csv(index=False))
     sections = [f"# lrpg report ({len(runs)} complete runs)\n"]
-    for layout in LAYOUTS:
-        for fmt in ("md", "tex", "csv"):
-            text = render_table(entries, layout, fmt)
+
+    def write_table(
+        stem: str, render: Callable[[str], str | None], formats: tuple[str, ...]
+    ) -> None:
+        """``<stem>.<fmt>`` for each format ``render`` gives text for; the Markdown one also
+        goes into report.md."""
+        for fmt in formats:
+            text = render(fmt)
             if text is not None:
-                write(f"{layout.name}.{fmt}", text)
+                write(f"{stem}.{fmt}", text)
                 if fmt == "md":
                     sections.append(text)
+
+    for layout in LAYOUTS:
+        write_table(layout.name, partial(render_table, entries, layout), ("md", "tex", "csv"))
     tradeoff = tradeoff_table(summary)
-    for fmt in ("md", "csv"):
-        text = render_tradeoff(tradeoff, fmt)
-        if text is not None:
-            write(f"tradeoff.{fmt}", text)
-            if fmt == "md":
-                sections.append(text)
+    write_table("tradeoff", partial(render_tradeoff, tradeoff), ("md", "csv"))
     comparison = paper_comparison(entries)
-    for fmt in ("md", "csv"):
-        text = render_paper_comparison(comparison, fmt)
-        if text is not None:
-            write(f"paper_comparison.{fmt}", text)
-            if fmt == "md":
-                sections.append(text)
+    write_table("paper_comparison", partial(render_paper_comparison, comparison), ("md", "csv"))
     sections += [
         "**Details** (median ± std across agents; IQM and rho with 95% bootstrap CIs)\n",
         render_details(entries),
