@@ -9,6 +9,10 @@ division by 255), and noise can be added to it without rounding.
 
 Continuous-control environments use SB3's :class:`~stable_baselines3.common.vec_env.VecNormalize`
 (``normalize=True``); noise then lives in the normalised space the policy sees.
+
+:class:`ScaledReward` multiplies the rewards an algorithm learns from by a constant (the
+authors' code trains A2C on LavaCrossing with rewards times 10); the episode returns SB3's
+``Monitor`` records below it stay in the task's units.
 """
 
 from __future__ import annotations
@@ -20,7 +24,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
+
+from lrpg._checks import POSITIVE, is_number
 
 #: names that are not gymnasium ids: name -> (gymnasium id, keyword arguments)
 ENV_ALIASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -58,6 +65,41 @@ class MiniGridSymbolicObs(gym.ObservationWrapper):
 
     def observation(self, observation: dict[str, Any]) -> np.ndarray:
         return np.ascontiguousarray(np.transpose(observation["image"], (2, 0, 1)), dtype=np.float32)
+
+
+class ScaledReward(VecEnvWrapper):
+    """The rewards of ``venv`` multiplied by ``scale`` (DeepRL's ``RescaleNormalizer(scale)``,
+    which the authors' configuration applies to A2C's LavaCrossing rewards).
+
+    Put it above the ``Monitor``-wrapped copies (as :func:`lrpg.experiments.train.make_train_env`
+    does): the algorithm's returns, advantages and time-limit bootstraps are then in scaled
+    units, while the recorded episode returns (learning curves, LRPG's K1 estimate from
+    ``ep_info_buffer``) and every evaluation stay in the task's.
+    """
+
+    def __init__(self, venv: VecEnv, scale: float) -> None:
+        if not is_number(scale) or not POSITIVE.contains(scale):
+            raise ValueError(f"reward scale must be {POSITIVE}, got {scale!r}")
+        super().__init__(venv)
+        self.scale = float(scale)
+
+    def reset(self) -> Any:
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, rewards * np.float32(self.scale), dones, infos
+
+
+def reward_scale_of(venv: VecEnv | None) -> float:
+    """The factor the :class:`ScaledReward` wrappers in ``venv``'s chain multiply rewards by
+    (1.0 when there are none, or no environment)."""
+    scale = 1.0
+    while isinstance(venv, VecEnvWrapper):
+        if isinstance(venv, ScaledReward):
+            scale *= venv.scale
+        venv = venv.venv
+    return scale
 
 
 def resolve_env_id(env_id: str) -> tuple[str, dict[str, Any]]:

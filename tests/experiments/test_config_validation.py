@@ -30,6 +30,8 @@ LAVAGAP = "MiniGrid-LavaGapS6-v0"
         ("ppo", LAVAGAP, ["n_steps=2.5"], "'n_steps' must be int, got 2.5"),
         ("ppo", LAVAGAP, ["n_envs=true"], "'n_envs' must be int, got True"),
         ("ppo", LAVAGAP, ["n_envs=0"], "'n_envs' must be >= 1, got 0"),
+        ("a2c", LAVAGAP, ["reward_scale=0"], "'reward_scale' must be a finite number > 0"),
+        ("a2c", LAVAGAP, ["reward_scale=ten"], "'reward_scale' must be int or float"),
         ("ppo", LAVAGAP, ["policy_kwargs.net_arc=[]"], "unknown key 'net_arc'"),
         ("ppo", LAVAGAP, ["protocol.n_episode=5"], "unknown key 'n_episode'"),
         ("ppo", LAVAGAP, ["protocol.n_episodes=five"], "'n_episodes' must be int"),

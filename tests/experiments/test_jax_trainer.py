@@ -41,6 +41,16 @@ def test_trainer_is_recorded_only_when_jax_and_is_validated():
         resolve_run_config("ppo", ENV, 0, "quick", ["trainer=tf"])
 
 
+def test_the_jax_trainer_takes_the_runs_reward_scale():
+    """``reward_scale`` reaches the JAX trainer's config through the SB3 model's environment
+    (:func:`lrpg.envs.reward_scale_of`), as the SB3 trainer sees it."""
+    plain = resolve_run_config("a2c", ENV, 0, "quick", ["trainer=jax"])
+    scaled = resolve_run_config("a2c", ENV, 0, "quick", ["trainer=jax", "reward_scale=10"])
+    assert scaled.reward_scale == 10.0 and plain.reward_scale == 1.0
+    assert jax_trainer.check_jax_config(plain).reward_scale == 1.0
+    assert jax_trainer.check_jax_config(scaled).reward_scale == 10.0
+
+
 @pytest.mark.parametrize(
     ("method", "env", "message"),
     [

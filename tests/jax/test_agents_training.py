@@ -3,6 +3,8 @@ learnt agent transfers to the real MiniGrid through the SB3 export (slow)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -93,6 +95,28 @@ def test_episode_window_counts_monitor_returns() -> None:
         window[i % 5] = r
     np.testing.assert_allclose(np.asarray(state.episode_returns), window, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(state.episode_return), running, rtol=1e-6)
+
+
+def test_reward_scale_scales_the_learning_rewards_not_the_episode_returns() -> None:
+    """The same agent and keys with ``reward_scale=10``: each rollout reward is ten times the
+    plain one (no time-limit bootstraps in 64 steps), the Monitor-style episode returns equal."""
+    base = four_small_updates(env_id="MiniGrid-Dynamic-Obstacles-6x6-v0")
+    runs = []
+    for scale in (1.0, 10.0):
+        trainer = OnPolicy(dataclasses.replace(base, reward_scale=scale))
+        state = jax.jit(trainer.init)(jax.random.key(0))
+        runs.append(jax.jit(trainer.rollout)(state, jax.random.key(1)))
+    (plain_state, plain), (scaled_state, scaled) = runs
+    assert np.any(np.asarray(plain.rewards) != 0)  # a collision happened
+    np.testing.assert_allclose(
+        np.asarray(scaled.rewards), 10 * np.asarray(plain.rewards), rtol=1e-6
+    )
+    np.testing.assert_array_equal(
+        np.asarray(scaled_state.episode_returns), np.asarray(plain_state.episode_returns)
+    )
+    assert int(scaled_state.episode_count) == int(plain_state.episode_count) > 0
+    with pytest.raises(ValueError, match="reward_scale must be a finite number > 0"):
+        dataclasses.replace(base, reward_scale=0.0)
 
 
 @pytest.mark.slow

@@ -245,6 +245,7 @@ HYPERPARAM_RANGES: dict[str, Bounds] = {
     "sde_sample_freq": Bounds(low=-1, integer=True),
     # a checkpoint at least every this fraction of the run's steps; 0: none
     "checkpoint_fraction": _in(0, 1),
+    "reward_scale": _POSITIVE,
 }
 
 #: devices a run may name (the experiments train on one torch device)

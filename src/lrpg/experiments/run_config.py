@@ -124,6 +124,12 @@ class RunConfig:
         return self.hyperparams.get("normalize", False)  # type: ignore[no-any-return]
 
     @property
+    def reward_scale(self) -> float:
+        """What the training rewards are multiplied by (1.0 unless set;
+        :class:`lrpg.envs.ScaledReward`): evaluation and learning curves stay in task units."""
+        return float(self.hyperparams.get("reward_scale", 1.0))
+
+    @property
     def device(self) -> str:
         """The torch device the run trains on (``cpu`` unless set)."""
         return str(self.hyperparams.get("device", "cpu"))

@@ -39,6 +39,7 @@ RUN_KEYS: dict[str, tuple[type, ...]] = {
     "n_envs": (int,),
     "n_timesteps": (int,),
     "normalize": (bool, dict),  # VecNormalize: True, or its keyword arguments
+    "reward_scale": (int, float),  # training rewards times this (lrpg.envs.ScaledReward)
     "device": (str,),  # set by --device; validated by the run config
     "checkpoint_fraction": (int, float),
     "trainer": (str,),  # sb3 (absent) or jax: lrpg.experiments.jax_trainer

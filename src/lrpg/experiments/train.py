@@ -80,8 +80,9 @@ def sb3_kwargs(config: RunConfig, action_space: Any = None) -> dict[str, Any]:
 
 def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -> Any:
     """The training environment: ``n_envs`` copies seeded from the run's seed, with Monitor
-    CSVs under ``monitor/`` and VecNormalize when the config asks for it; each copy records its
-    current episode (:class:`~lrpg.experiments.replay.EpisodeReplay`) for the checkpoints.
+    CSVs under ``monitor/``, the rewards scaled above them (:class:`~lrpg.envs.ScaledReward`)
+    and VecNormalize when the config asks for them; each copy records its current episode
+    (:class:`~lrpg.experiments.replay.EpisodeReplay`) for the checkpoints.
 
     The environments' own observations pass SB3's ``VecCheckNan`` (below VecNormalize, whose
     clipping would hide an infinity): a NaN or infinite observation stops training with an
@@ -89,7 +90,7 @@ def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -
     """
     from stable_baselines3.common.vec_env import VecCheckNan, VecNormalize
 
-    from lrpg.envs import make_vec_env
+    from lrpg.envs import ScaledReward, make_vec_env
     from lrpg.experiments.replay import replay_wrapper
 
     monitor_dir = None if run_path is None else str(Path(run_path) / MONITOR_DIR)
@@ -106,6 +107,8 @@ def make_train_env(config: RunConfig, run_path: str | os.PathLike[str] | None) -
         raise_exception=True,
         check_inf=True,
     )
+    if config.reward_scale != 1.0:
+        venv = ScaledReward(venv, config.reward_scale)
     normalize = config.normalize
     if normalize:
         venv = VecNormalize(venv, **(normalize if isinstance(normalize, dict) else {}))

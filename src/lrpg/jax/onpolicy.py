@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import Any, Literal, NamedTuple
 
 import jax
@@ -53,6 +54,8 @@ class TrainConfig:
     ``loss`` holds the loss's own settings (clip ranges, coefficients), ``robust`` LRPG's term
     (``None``: the plain algorithm), ``sa`` SA-PPO's regulariser instead (PPO only; of the
     PB-LRL settings only the warm-up applies to it), ``lexicographic`` the PB-LRL settings.
+    ``reward_scale`` multiplies the rewards the agent learns from, as
+    :class:`lrpg.envs.ScaledReward` does for SB3; the episode returns stay in the task's units.
     """
 
     env_id: str = "MiniGrid-LavaGapS6-v0"
@@ -75,8 +78,11 @@ class TrainConfig:
     sa: losses.SAConfig | None = None
     lexicographic: LexicographicConfig = dataclasses.field(default_factory=LexicographicConfig)
     features_dim: int = 64
+    reward_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        if not self.reward_scale > 0 or not math.isfinite(self.reward_scale):
+            raise ValueError(f"reward_scale must be a finite number > 0, got {self.reward_scale!r}")
         rows = self.n_envs * self.n_steps
         if self.loss.algo == "ppo" and rows % self.batch_size:
             raise ValueError(
@@ -108,6 +114,7 @@ class TrainConfig:
         from stable_baselines3 import A2C, PPO
 
         from lrpg.algorithms.sappo import SAPPO
+        from lrpg.envs import reward_scale_of
 
         if not isinstance(model, PPO | A2C):
             raise ValueError(
@@ -153,6 +160,7 @@ class TrainConfig:
             sa=losses.SAConfig.from_model(model) if isinstance(model, SAPPO) else None,
             lexicographic=getattr(model, "lexicographic", LexicographicConfig()),
             features_dim=int(model.policy.features_extractor.features_dim),
+            reward_scale=reward_scale_of(model.get_env()),
         )
 
 
@@ -296,7 +304,9 @@ class OnPolicy:
                 lambda: net.apply(state.params, final_obs)[1],
                 lambda: jnp.zeros((c.n_envs,), jnp.float32),
             )
-            rewards = bootstrap_timeouts(reward, terminated, truncated, terminal_values, c.gamma)
+            rewards = bootstrap_timeouts(
+                reward * c.reward_scale, terminated, truncated, terminal_values, c.gamma
+            )
             done = terminated | truncated
             # Monitor's episode return (undiscounted, no bootstrap) into the window, env order
             ep_return = ep_return + reward
