@@ -133,7 +133,9 @@ def test_interrupted_training_is_archived_and_restarted(uninterrupted, tmp_path:
     pd.testing.assert_frame_equal(summary, expected_summary)
 
 
-def test_a_different_sweep_is_refused_and_nothing_is_touched(uninterrupted, tmp_path: Path):
+def test_a_different_sweep_is_refused_and_nothing_is_touched(
+    uninterrupted, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+):
     sweep = tmp_path / "sweep"
     shutil.copytree(uninterrupted[0], sweep)
     before = {p: p.read_bytes() for p in sweep.rglob("*") if p.is_file()}
@@ -155,9 +157,14 @@ def test_a_different_sweep_is_refused_and_nothing_is_touched(uninterrupted, tmp_
             "overrides": [*TINY, "ppo:gamma=0.9"],
         }
     )
+    capsys.readouterr()
     results = run_sweep(sweep, extended, workers=1, progress=False, allow_changes=True)
     assert sorted(r["status"] for r in results) == ["completed"] * 2
     assert len(list((sweep / "_superseded").iterdir())) == 2
+    # and says so: two finished runs moved, because of their hyperparams
+    told = capsys.readouterr().err
+    assert "moved 2 run(s)" in told and "2 of them finished" in told
+    assert "their config differs: ['hyperparams.gamma']" in told
     assert (sweep / "sweep.1.yaml").read_bytes() == before[sweep / "sweep.yaml"]
     assert (sweep / "MiniGrid-LavaGapS6-v0__a2c__s0" / "DONE").exists()  # unchanged run kept
 

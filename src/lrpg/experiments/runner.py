@@ -196,21 +196,40 @@ def prepare_sweep_dir(
             "a sweep into it. Choose another --out."
         )
     planned = [(out / name, config) for name, config in runs]
+    superseded: list[tuple[str, list[str]]] = []  # (state, differing keys) of each moved run
     for path, config in planned:
         run = RunDir(path)
         stored_run = run.read_config() if run.config_path.exists() else None
         run_record = config.as_dict()
         if stored_run is not None and stored_run != run_record:
+            differing = sorted(diff_keys(stored_run, run_record))
             if not allow_changes:
                 raise ValueError(
-                    f"run {str(path)!r} holds a different config "
-                    f"(differing: {sorted(diff_keys(stored_run, run_record))}); refusing to "
-                    "reuse it. Pass --allow-changes to move it to _superseded/."
+                    f"run {str(path)!r} holds a different config (differing: {differing}); "
+                    "refusing to reuse it. Pass --allow-changes to move it to _superseded/."
                 )
+            superseded.append((run.state, differing))
             run.archive(out / SUPERSEDED_DIR)
+    if superseded:
+        _tell_superseded(out, superseded)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_yaml(sweep_file, record)
     return planned
+
+
+def _tell_superseded(out: Path, superseded: Sequence[tuple[str, list[str]]]) -> None:
+    """Say on stderr how many runs ``--allow-changes`` moved aside and why: a changed preset or
+    override retrains every run it touches, and finished runs among them are the costly
+    surprise (a sweep resumed with another ``--preset`` than it was started with)."""
+    import sys
+
+    keys = sorted({key for _, differing in superseded for key in differing})
+    finished = sum(state == "done" for state, _ in superseded)
+    print(
+        f"--allow-changes: moved {len(superseded)} run(s) of {str(out)!r}, {finished} of them "
+        f"finished, to {SUPERSEDED_DIR}/ (their config differs: {keys}); they train again",
+        file=sys.stderr,
+    )
 
 
 def _archive_sweep_file(out: Path) -> None:
