@@ -77,6 +77,13 @@ def test_scaled_reward_scales_what_the_agent_sees_and_not_what_monitor_records(t
         episodes += [info["episode"]["r"] for info in infos if "episode" in info]
     assert episodes and all(-1.0 <= r <= 1.0 for r in episodes)
     assert any(r == -1.0 for r in episodes)  # a collision: -1 in the task's units, not -10
+    scaled.close()
+    written = [  # Monitor's CSVs: a JSON header line, then r,l,t per finished episode
+        float(line.split(",")[0])
+        for path in sorted(tmp_path.glob("*.monitor.csv"))
+        for line in path.read_text().splitlines()[2:]
+    ]
+    assert sorted(written) == sorted(float(r) for r in episodes)
 
 
 @pytest.mark.parametrize("scale", [0.0, -1.0, float("nan"), float("inf"), "10"])
