@@ -1,7 +1,8 @@
 """Training and evaluation times of committed runs, from their ``TRAINED`` and ``DONE`` markers:
 per method, the seeds' training wall and CPU seconds (a JAX cell trains its seeds in one program,
-so every seed records the cell's time) and the summed evaluation seconds. Used for the wall-time
-figures in results/README.md and docs/results.md::
+so every seed records the cell's time) and the summed evaluation seconds. A run resumed from a
+checkpoint records the resuming process's time only: such runs are flagged with the step they
+resumed at. Used for the wall-time figures in results/README.md and docs/results.md::
 
     .venv/bin/python benchmarks/run_times.py results/table1-lavagap-ppo-converged-500k
 """
@@ -19,7 +20,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("sweeps", nargs="+")
     args = parser.parse_args()
-    rows: dict[str, list[tuple[int, float, float, float]]] = defaultdict(list)
+    rows: dict[str, list[tuple[int, float, float, float, int]]] = defaultdict(list)
     for run in runs_under(args.sweeps):
         config = run.read_config()
         trained = json.loads(run.file("TRAINED").read_text())
@@ -30,14 +31,17 @@ def main() -> int:
                 trained.get("train_seconds", float("nan")),
                 trained.get("train_cpu_seconds", float("nan")),
                 done.get("eval_seconds", float("nan")),
+                int(trained.get("resumed_at", 0)),
             )
         )
     for key, seeds in sorted(rows.items()):
         seeds.sort()
+        resumed = sorted({s[4] for s in seeds if s[4]})
+        partial = f" (resumed at step {resumed}: the last process's time only)" if resumed else ""
         print(
             f"{key}: {len(seeds)} runs; training s per seed "
-            f"{[round(s[1]) for s in seeds]}, training CPU s {[round(s[2]) for s in seeds]}; "
-            f"evaluation s summed {sum(s[3] for s in seeds):.0f}"
+            f"{[round(s[1]) for s in seeds]}, training CPU s {[round(s[2]) for s in seeds]}"
+            f"{partial}; evaluation s summed {sum(s[3] for s in seeds):.0f}"
         )
     return 0
 
