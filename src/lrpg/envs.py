@@ -27,7 +27,7 @@ from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from lrpg._checks import POSITIVE, is_number
+from lrpg._checks import POSITIVE, check_number
 
 #: names that are not gymnasium ids: name -> (gymnasium id, keyword arguments)
 ENV_ALIASES: dict[str, tuple[str, dict[str, Any]]] = {
@@ -78,10 +78,8 @@ class ScaledReward(VecEnvWrapper):
     """
 
     def __init__(self, venv: VecEnv, scale: float) -> None:
-        if not is_number(scale) or not POSITIVE.contains(scale):
-            raise ValueError(f"reward scale must be {POSITIVE}, got {scale!r}")
+        self.scale = check_number("reward scale", scale, POSITIVE)
         super().__init__(venv)
-        self.scale = float(scale)
 
     def reset(self) -> Any:
         return self.venv.reset()

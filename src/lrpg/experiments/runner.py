@@ -16,6 +16,7 @@ CPU cores) and ``ray`` (one Ray task per run, ``address`` of a cluster or a loca
 from __future__ import annotations
 
 import os
+import sys
 import traceback
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -221,8 +222,6 @@ def _tell_superseded(out: Path, superseded: Sequence[tuple[str, list[str]]]) -> 
     """Say on stderr how many runs ``--allow-changes`` moved aside and why: a changed preset or
     override retrains every run it touches, and finished runs among them are the costly
     surprise (a sweep resumed with another ``--preset`` than it was started with)."""
-    import sys
-
     keys = sorted({key for _, differing in superseded for key in differing})
     finished = sum(state == "done" for state, _ in superseded)
     print(

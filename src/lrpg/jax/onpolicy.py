@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import Any, Literal, NamedTuple
 
 import jax
@@ -38,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from lrpg._checks import POSITIVE, check_number
 from lrpg.jax import lexicographic as jlex
 from lrpg.jax import losses, optim
 from lrpg.jax.advantages import bootstrap_timeouts, gae
@@ -81,8 +81,7 @@ class TrainConfig:
     reward_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        if not self.reward_scale > 0 or not math.isfinite(self.reward_scale):
-            raise ValueError(f"reward_scale must be a finite number > 0, got {self.reward_scale!r}")
+        check_number("reward_scale", self.reward_scale, POSITIVE)
         rows = self.n_envs * self.n_steps
         if self.loss.algo == "ppo" and rows % self.batch_size:
             raise ValueError(
