@@ -1,8 +1,9 @@
 """Training and evaluation times of committed runs, from their ``TRAINED`` and ``DONE`` markers:
 per method, the seeds' training wall and CPU seconds (a JAX cell trains its seeds in one program,
 so every seed records the cell's time) and the summed evaluation seconds. A run resumed from a
-checkpoint records the resuming process's time only: such runs are flagged with the step they
-resumed at. Used for the wall-time figures in results/README.md and docs/results.md::
+checkpoint reports ``train_seconds_total`` (every process's training time, summed through its
+checkpoints); one resumed from a checkpoint written before that was recorded has only the
+resuming process's time, and is flagged with the step it resumed at. Used for the wall-time figures in results/README.md and docs/results.md::
 
     .venv/bin/python benchmarks/run_times.py results/table1-lavagap-ppo-converged-500k
 """
@@ -25,13 +26,15 @@ def main() -> int:
         config = run.read_config()
         trained = json.loads(run.file("TRAINED").read_text())
         done = json.loads(run.file("DONE").read_text())
+        total = trained.get("train_seconds_total")
+        resumed_at = int(trained.get("resumed_at", 0)) if total is None else 0
         rows[f"{config['env_id']} {config['method']}"].append(
             (
                 config["seed"],
-                trained.get("train_seconds", float("nan")),
+                total if total is not None else trained.get("train_seconds", float("nan")),
                 trained.get("train_cpu_seconds", float("nan")),
                 done.get("eval_seconds", float("nan")),
-                int(trained.get("resumed_at", 0)),
+                resumed_at,  # 0 unless only the last process's time is known
             )
         )
     for key, seeds in sorted(rows.items()):

@@ -53,8 +53,8 @@ def _killed_after(n: int, monkeypatch) -> None:
     original = checkpoint.write_checkpoint
     written = {"n": 0}
 
-    def write_then_die(model, path):
-        out = original(model, path)
+    def write_then_die(model, path, train_seconds=None):
+        out = original(model, path, train_seconds)
         written["n"] += 1
         if written["n"] == n:
             raise KeyboardInterrupt("simulated kill")
@@ -144,9 +144,15 @@ def test_a_resumed_run_is_the_uninterrupted_run(method, env_id, extra, tmp_path,
         with pytest.raises(KeyboardInterrupt):
             execute_run(config, tmp_path / "killed")
     assert RunDir(tmp_path / "killed").state == "partial"
+    before = checkpoint.checkpoint_train_seconds(checkpoint.latest_checkpoint(tmp_path / "killed"))
     resumed = execute_run(config, tmp_path / "killed")
     assert resumed["resumed_from"] == "checkpoint" and resumed["resumed_at"] == 256
     assert resumed["checkpoints"] == [384]
+    # the training time of both processes: the killed one's (in its checkpoint) and this one's
+    assert whole["train_seconds_total"] >= whole["train_seconds"] > 0
+    assert before is not None and before > 0
+    assert resumed["train_seconds_total"] - before >= resumed["train_seconds"] > 0
+    assert resumed["train_seconds_total"] - before < resumed["train_seconds"] + 5.0
     assert not (tmp_path / ABORTED_DIR).exists()
     _same_run(tmp_path / "whole", tmp_path / "killed")
 
@@ -175,6 +181,25 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     trained = json.loads((killed / "TRAINED").read_text())
     assert trained["resumed_at"] > 0
     _same_run(tmp_path / "whole", killed)
+
+
+def test_the_training_time_of_a_checkpoint_without_one_is_unknown(tmp_path):
+    """A checkpoint written before ``train_seconds`` was recorded (or with it null) reads as
+    None, and a run resumed from it has no total (None), not this process's time alone."""
+    state = tmp_path / checkpoint.CHECKPOINT_STATE
+    state.write_text(json.dumps({"trainer": "jax", "updates_done": 2}))
+    assert checkpoint.checkpoint_train_seconds(tmp_path) is None
+    state.write_text(json.dumps({"train_seconds": 12.5}))
+    assert checkpoint.checkpoint_train_seconds(tmp_path) == 12.5
+    state.write_text("{not json")
+    with pytest.raises(ValueError, match="unreadable checkpoint state"):
+        checkpoint.checkpoint_train_seconds(tmp_path)
+    unknown = checkpoint.Checkpointer(object(), tmp_path, 100, 0.0, earlier_seconds=None)
+    unknown.install()
+    assert unknown.train_seconds() is None
+    known = checkpoint.Checkpointer(object(), tmp_path, 100, 0.0, earlier_seconds=12.5)
+    known.install()
+    assert known.train_seconds() >= 12.5
 
 
 def test_a_damaged_checkpoint_is_not_resumed(tmp_path, monkeypatch):

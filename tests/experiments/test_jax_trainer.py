@@ -217,6 +217,7 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatc
     whole = cell(tmp_path / "whole")
     timings = train(whole)
     assert [t["resumed_at"] for t in timings] == [0, 0]
+    assert all(t["train_seconds_total"] >= t["train_seconds"] > 0 for t in timings)
     assert [t["checkpoints"] for t in timings] == [[256, 512, 768]] * 2  # one per compiled call
 
     killed = cell(tmp_path / "killed")
@@ -235,10 +236,15 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatc
     monkeypatch.setattr(jax_trainer, "run_guarded", guarded)
     checkpoint = read_jax_checkpoint(killed[0].path)
     assert checkpoint["updates_done"] == 2 and checkpoint["cell_seeds"] == [0, 1]
+    before = checkpoint["train_seconds"]
+    assert before > 0
     assert [run.claim(c) for run, c in zip(killed, configs, strict=True)] == ["checkpoint"] * 2
     timings = train(killed)
     assert [t["resumed_at"] for t in timings] == [512, 512]
     assert [t["checkpoints"] for t in timings] == [[768]] * 2
+    # the total adds the killed process's time (from the checkpoint) to this one's
+    for timing in timings:
+        assert timing["train_seconds_total"] - before >= timing["train_seconds"] > 0
     for a, b in zip(whole, killed, strict=True):
         assert a.file("progress.csv").read_text() == b.file("progress.csv").read_text()
         assert a.training_state_path.read_text() == b.training_state_path.read_text()

@@ -30,7 +30,8 @@ its current episode: the training environments carry an
 actions since, and the resume resets a fresh copy the same way and takes the same actions
 (exact: LunarLander rebuilds its whole state at each reset, and BipedalWalker, which keeps one
 Box2D world across episodes, runs each training episode in a new copy of the environment;
-``state.json`` lists the replayed simulators as ``envs_replayed``). Only
+``state.json`` lists the replayed simulators as ``envs_replayed``; its ``train_seconds`` is the
+training wall time up to the checkpoint, summed over the processes that trained the run). Only
 an environment with neither (not built by the experiments) is reset at the resume (seeded from
 the run's seed and the step count): the continuation is then a correct run, not the
 uninterrupted one, and ``state.json`` says so (``envs_restored: false``).
@@ -50,6 +51,7 @@ import json
 import os
 import random
 import shutil
+import time
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
@@ -433,8 +435,11 @@ def _log_files(run_path: Path) -> list[str]:
     return names
 
 
-def write_checkpoint(model: Any, run_path: str | os.PathLike[str]) -> Path:
-    """Write a checkpoint of ``model`` (at a rollout boundary) into ``<run>/checkpoint/``."""
+def write_checkpoint(
+    model: Any, run_path: str | os.PathLike[str], train_seconds: float | None = None
+) -> Path:
+    """Write a checkpoint of ``model`` (at a rollout boundary) into ``<run>/checkpoint/``;
+    ``train_seconds``: the training wall time so far, None where unknown."""
     from lrpg.experiments.rundir import atomic_write_bytes, atomic_write_json
 
     run_path = Path(run_path)
@@ -492,6 +497,7 @@ def write_checkpoint(model: Any, run_path: str | os.PathLike[str]) -> Path:
         "envs_replayed": sorted(
             {env["classes"][-1] for env in env_snapshot["envs"] if env and env.get("replayed")}
         ),
+        "train_seconds": None if train_seconds is None else float(train_seconds),
     }
     atomic_write_json(tmp / CHECKPOINT_STATE, state)
     files = [CHECKPOINT_MODEL, CHECKPOINT_ARRAYS, CHECKPOINT_ENVS, CHECKPOINT_STATE]
@@ -606,6 +612,20 @@ def restore_logs(checkpoint: Path, run_path: Path, model: Any) -> None:
             writer.file_handler.flush()
 
 
+def checkpoint_train_seconds(checkpoint: str | os.PathLike[str]) -> float | None:
+    """The training wall time a checkpoint (SB3's or JAX's) records, summed over the processes
+    that trained the run up to it; None for a checkpoint written before it was recorded.
+
+    :raises ValueError: when its ``state.json`` cannot be read.
+    """
+    path = Path(checkpoint) / CHECKPOINT_STATE
+    try:
+        seconds = json.loads(path.read_text()).get("train_seconds")
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{str(path)!r}: unreadable checkpoint state ({error})") from None
+    return None if seconds is None else float(seconds)
+
+
 def load_checkpoint(model: Any, checkpoint: str | os.PathLike[str], seed: int) -> int:
     """Restore a checkpoint into ``model`` (built from the run's config on its training env).
 
@@ -670,7 +690,9 @@ class Checkpointer:
     steps (not at the end: the trained model is saved then), by wrapping ``model.train``.
 
     ``before_write`` is called first (the run lock's check: a process that lost the run's lock
-    writes nothing).
+    writes nothing). ``earlier_seconds`` is the training time of the processes before this one
+    (0 for a fresh run, None where unknown); each checkpoint records it plus this process's
+    time since :meth:`install` (:meth:`train_seconds`).
     """
 
     def __init__(
@@ -680,13 +702,23 @@ class Checkpointer:
         total_timesteps: int,
         fraction: float,
         before_write: Any = None,
+        earlier_seconds: float | None = 0.0,
     ) -> None:
         self.model = model
         self.run_path = Path(run_path)
         self.total = int(total_timesteps)
         self.every = max(1, round(fraction * total_timesteps)) if fraction > 0 else 0
         self.before_write = before_write
+        self.earlier_seconds = earlier_seconds
+        self.started = time.perf_counter()
         self.written: list[int] = []
+
+    def train_seconds(self) -> float | None:
+        """The run's training wall time so far: the earlier processes' and this one's since
+        :meth:`install`; None when the earlier time is unknown."""
+        if self.earlier_seconds is None:
+            return None
+        return self.earlier_seconds + time.perf_counter() - self.started
 
     def next_due(self) -> int | None:
         if not self.every:
@@ -694,6 +726,7 @@ class Checkpointer:
         return (self.model.num_timesteps // self.every + 1) * self.every
 
     def install(self) -> None:
+        self.started = time.perf_counter()
         if not self.every:
             return
         train = self.model.train
@@ -706,7 +739,7 @@ class Checkpointer:
             if due is not None and due <= steps < self.total:
                 if self.before_write is not None:
                     self.before_write()
-                write_checkpoint(self.model, self.run_path)
+                write_checkpoint(self.model, self.run_path, self.train_seconds())
                 self.written.append(steps)
                 due = self.next_due()
 
@@ -720,6 +753,7 @@ class Checkpointer:
 __all__ = [
     "Checkpointer",
     "checkpoint_problems",
+    "checkpoint_train_seconds",
     "decode",
     "encode",
     "latest_checkpoint",

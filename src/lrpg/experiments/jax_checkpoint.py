@@ -11,7 +11,9 @@ the interrupted run:
 
 * ``jax_state.npz``, ``jax_metrics.npz``: the leaves in ``jax.tree.leaves`` order (random key
   arrays as their ``key_data``), ``allow_pickle=False``;
-* ``state.json``: ``{"trainer": "jax", "updates_done", "cell_seeds", "num_timesteps"}``.
+* ``state.json``: ``{"trainer": "jax", "updates_done", "cell_seeds", "num_timesteps",
+  "train_seconds"}``, the last the cell's training wall time up to this checkpoint, summed over
+  the processes that trained it (so that a cell trained across sessions has a total).
 
 The training step is a pure function of the state, so a cell resumed from ``updates_done``
 computes exactly the updates the uninterrupted cell computes (tested). A cell resumes only when
@@ -58,8 +60,10 @@ def write_jax_checkpoint(
     updates_done: int,
     cell_seeds: Sequence[int],
     num_timesteps: int,
+    train_seconds: float | None = None,
 ) -> Path:
-    """Write one agent's checkpoint into ``<run>/checkpoint/`` (key arrays already as data)."""
+    """Write one agent's checkpoint into ``<run>/checkpoint/`` (key arrays already as data);
+    ``train_seconds``: the training wall time so far, None where unknown."""
     from lrpg.experiments.rundir import atomic_write_bytes, atomic_write_json
 
     run_path = Path(run_path)
@@ -73,6 +77,7 @@ def write_jax_checkpoint(
             "updates_done": int(updates_done),
             "cell_seeds": [int(s) for s in cell_seeds],
             "num_timesteps": int(num_timesteps),
+            "train_seconds": None if train_seconds is None else float(train_seconds),
         },
     )
     return commit_checkpoint(
@@ -138,10 +143,16 @@ def restored_metrics(metrics_tree: Any, checkpoints: Sequence[dict[str, Any]]) -
 
 
 def write_cell_checkpoints(
-    runs: Sequence[Any], seeds: Sequence[int], state: Any, history: list[Any], done: int
+    runs: Sequence[Any],
+    seeds: Sequence[int],
+    state: Any,
+    history: list[Any],
+    done: int,
+    train_seconds: float | None = None,
 ) -> None:
     """Each run's slice of the cell's state and of the metrics so far (``history``, one tree
-    per compiled call), after ``done`` updates. The caller holds the runs' locks."""
+    per compiled call), after ``done`` updates and ``train_seconds`` of training (None where
+    unknown). The caller holds the runs' locks."""
     import jax
 
     leaves = _host_leaves(state)
@@ -156,12 +167,14 @@ def write_cell_checkpoints(
             done,
             seeds,
             int(steps[index]),
+            train_seconds,
         )
 
 
 def read_jax_checkpoint(run_path: str | Path) -> dict[str, Any] | None:
-    """The run's complete JAX checkpoint: ``updates_done``, ``cell_seeds``, ``state`` and
-    ``metrics`` (lists of arrays); None when it has none (or an SB3 checkpoint)."""
+    """The run's complete JAX checkpoint: ``updates_done``, ``cell_seeds``, ``train_seconds``
+    (None in a checkpoint written before it was recorded), ``state`` and ``metrics`` (lists of
+    arrays); None when it has none (or an SB3 checkpoint)."""
     folder = latest_checkpoint(run_path)
     if folder is None or not (folder / STATE_FILE).is_file():
         return None
@@ -171,9 +184,14 @@ def read_jax_checkpoint(run_path: str | Path) -> dict[str, Any] | None:
     return {
         "updates_done": int(info["updates_done"]),
         "cell_seeds": [int(s) for s in info["cell_seeds"]],
+        "train_seconds": _seconds(info.get("train_seconds")),
         "state": _leaves(folder / STATE_FILE),
         "metrics": _leaves(folder / METRICS_FILE),
     }
+
+
+def _seconds(value: Any) -> float | None:
+    return None if value is None else float(value)
 
 
 def resume_point(runs: Sequence[Any], seeds: Sequence[int]) -> list[dict[str, Any]] | None:

@@ -241,9 +241,12 @@ def train_cell(
     write each run's ``model.zip``, ``training_state.json`` and ``progress.csv`` (atomically).
     The caller holds the runs' locks, has claimed them and writes ``TRAINED``.
 
-    :returns: per run, the timing the ``TRAINED`` marker records: ``train_seconds`` (the
-        cell's wall time, compilation included), ``compile_seconds``, ``train_cpu_seconds``
-        (this process, the whole cell), ``device`` (JAX's), ``trainer``, ``cell_seeds``.
+    :returns: per run, the timing the ``TRAINED`` marker records: ``train_seconds`` (this
+        process's wall time for the cell, compilation included), ``train_seconds_total`` (the
+        same summed over every process that trained the cell, read from its checkpoints; None
+        when it resumed from a checkpoint that predates the record), ``compile_seconds``,
+        ``train_cpu_seconds`` (this process, the whole cell), ``device`` (JAX's),
+        ``trainer``, ``resumed_at``, ``checkpoints``, ``cell_seeds``.
     """
     import jax
     import numpy as np
@@ -283,10 +286,12 @@ def train_cell(
         history: list[Any] = []
         done = 0
         checkpoints = resume_point(runs, seeds)
+        earlier_seconds: float | None = 0.0  # training time before this process (None: unknown)
         if checkpoints is not None:  # the same chunks from here on: the same updates
             state = restored_state(state, checkpoints)
             done = checkpoints[0]["updates_done"]
             history.append(restored_metrics(metrics_tree, checkpoints))
+            earlier_seconds = checkpoints[0]["train_seconds"]
         bar = _bar(n_updates * per_update, progress, f"jax x{len(seeds)}")
         bar.update(done * per_update)
         slowest: dict[tuple[int, bool], float] = {}  # per program: a warm-up chunk is quicker
@@ -306,13 +311,16 @@ def train_cell(
             elapsed = time.perf_counter() - call_start
             slowest[program] = max(slowest.get(program, 0.0), elapsed)
             done += length
-            write_cell_checkpoints(runs, seeds, state, history, done)
+            write_cell_checkpoints(
+                runs, seeds, state, history, done, _total(earlier_seconds, start)
+            )
             written.append(int(done * per_update))
             bar.update(length * per_update)
         bar.close()
         resumed_at = 0 if checkpoints is None else checkpoints[0]["updates_done"] * per_update
         metrics = jax.tree.map(lambda *m: np.concatenate(m), *history)
         train_seconds = time.perf_counter() - start
+        total_seconds = _total(earlier_seconds, start)
         cpu_seconds = time.process_time() - cpu_start
         device = str(jax.devices()[0])
         state = jax.device_get(state)
@@ -340,6 +348,7 @@ def train_cell(
                 {
                     "trainer": "jax",
                     "train_seconds": train_seconds,
+                    "train_seconds_total": total_seconds,
                     "compile_seconds": compile_seconds,
                     "train_cpu_seconds": cpu_seconds,
                     "device": device,
@@ -351,6 +360,12 @@ def train_cell(
     finally:
         env.close()
     return timings
+
+
+def _total(earlier_seconds: float | None, start: float) -> float | None:
+    """The training wall time so far: ``earlier_seconds`` (other processes) plus this
+    process's since ``start``; None when the earlier time is unknown."""
+    return None if earlier_seconds is None else earlier_seconds + time.perf_counter() - start
 
 
 def _bar(total: int, progress: bool, desc: str) -> Any:

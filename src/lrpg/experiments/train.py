@@ -207,7 +207,9 @@ def train(
     with the weights the uninterrupted run ends with. The SB3 logger writes ``progress.csv`` and
     TensorBoard files into the run directory.
 
-    :returns: ``{"train_seconds": wall time, "train_cpu_seconds": this process's CPU time,
+    :returns: ``{"train_seconds": wall time, "train_seconds_total": the same summed over
+        every process that trained the run (None when it resumed from a checkpoint that
+        predates the record), "train_cpu_seconds": this process's CPU time,
         "device": the torch device, "resumed_at": the step resumed from (0: from scratch),
         "checkpoints": the steps checkpointed}`` (times of this process only; with one torch
         thread the CPU time is what the run takes on an idle core).
@@ -222,6 +224,7 @@ def train(
     from lrpg.experiments.checkpoint import (
         DEFAULT_CHECKPOINT_FRACTION,
         Checkpointer,
+        checkpoint_train_seconds,
         latest_checkpoint,
         load_checkpoint,
         restore_logs,
@@ -244,11 +247,13 @@ def train(
             )
         )
         resumed_at = 0
+        earlier_seconds: float | None = 0.0  # training time before this process (None: unknown)
         if resume:
             checkpoint = latest_checkpoint(run.path)
             if checkpoint is None:
                 raise ValueError(f"run {str(run.path)!r} holds no complete checkpoint to resume")
             resumed_at = load_checkpoint(model, checkpoint, config.seed)
+            earlier_seconds = checkpoint_train_seconds(checkpoint)
             restore_logs(checkpoint, run.path, model)
         checkpointer = Checkpointer(
             model,
@@ -256,6 +261,7 @@ def train(
             total,
             config.hyperparams.get("checkpoint_fraction", DEFAULT_CHECKPOINT_FRACTION),
             before_write=run.check_lock,
+            earlier_seconds=earlier_seconds,
         )
         checkpointer.install()
         start, cpu_start = time.perf_counter(), time.process_time()
@@ -271,6 +277,7 @@ def train(
         checkpointer.uninstall()
         elapsed = {
             "train_seconds": time.perf_counter() - start,
+            "train_seconds_total": checkpointer.train_seconds(),
             "train_cpu_seconds": time.process_time() - cpu_start,
             "device": str(model.device),
             "resumed_at": resumed_at,
