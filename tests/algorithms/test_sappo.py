@@ -12,7 +12,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
-from lrpg.algorithms.sappo import SAPPO, default_attack_eps
+from lrpg.algorithms.sappo import SAPPO, authors_sa_loss, default_attack_eps
 from lrpg.disturbances import KLAttack, policy_kl
 from lrpg.envs import make_vec_env as lrpg_make_vec_env
 from lrpg.lexicographic import LexicographicConfig
@@ -122,6 +122,7 @@ def test_save_load_predict_and_settings(tmp_path) -> None:
         attack_method="pgd",
         warmup_fraction=0.0,
         eps_ramp_fraction=0.2,
+        sa_loss="authors",
         **SMALL,
     ).learn(128)
     path = tmp_path / "sappo.zip"
@@ -139,6 +140,7 @@ def test_save_load_predict_and_settings(tmp_path) -> None:
         "attack_norm",
         "attack_method",
         "eps_ramp_fraction",
+        "sa_loss",
     ):
         assert getattr(loaded, name) == getattr(model, name), name
     assert loaded.warmup_fraction == 0.0
@@ -168,6 +170,7 @@ def test_vecnormalize_progress_bar_and_the_paper_noise_bound() -> None:
         (dict(attack_eps=1.0, attack_norm="l3"), "norm"),
         (dict(attack_eps=1.0, attack_method="fgsm"), "method"),
         (dict(attack_eps=1.0, warmup_fraction=2.0), "warmup_fraction"),
+        (dict(attack_eps=1.0, sa_loss="KL"), "sa_loss must be one of"),
     ],
 )
 def test_rejects_bad_settings(kwargs, match) -> None:
@@ -218,3 +221,48 @@ def test_same_seed_same_parameters_with_the_attack_on() -> None:
         for _ in range(2)
     ]
     assert_same_params(*runs)
+
+
+class _LogitsPolicy:
+    """A policy whose action distribution is ``Categorical(logits=obs)``."""
+
+    def action_distributions(self, obs: th.Tensor) -> list:
+        return [th.distributions.Categorical(logits=obs)]
+
+
+def test_the_authors_term_by_hand() -> None:
+    """p(x) = (1/2, 1/2), p(x_adv) = (1/4, 3/4): mean over the two actions of
+    1/2 (log 1/2 - 1/4) and 1/2 (log 1/2 - 3/4) = (log(1/2) - 1/2) / 2."""
+    x = th.log(th.tensor([[0.5, 0.5]]))
+    x_adv = th.log(th.tensor([[0.25, 0.75]]))
+    value = authors_sa_loss(_LogitsPolicy(), x, x_adv)
+    assert value.item() == pytest.approx((np.log(0.5) - 0.5) / 2, rel=1e-6)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 9), actions=st.integers(2, 8))
+def test_the_authors_term_is_their_kldivloss_call(seed: int, n: int, actions: int) -> None:
+    """``torch.nn.KLDivLoss()(pi(x_adv), pi(x))`` as ``SAPPOAgent.sa_loss`` calls it
+    (probabilities as the input, reduction 'mean'), and its gradient reaches x_adv's side only."""
+    generator = th.Generator().manual_seed(seed)
+    x = th.randn(n, actions, generator=generator, requires_grad=True)
+    x_adv = th.randn(n, actions, generator=generator, requires_grad=True)
+    ours = authors_sa_loss(_LogitsPolicy(), x, x_adv)
+    with pytest.warns(UserWarning, match="reduction: 'mean'"):  # torch's note on the 'mean'
+        theirs = th.nn.KLDivLoss()(th.softmax(x_adv, -1), th.softmax(x, -1).detach())
+    th.testing.assert_close(ours, theirs, rtol=1e-5, atol=1e-7)
+    ours.backward()
+    assert x.grad is None or not x.grad.any()
+    assert x_adv.grad is not None and x_adv.grad.abs().sum() > 0
+
+
+def test_the_authors_term_trains_and_needs_discrete_actions() -> None:
+    model = SAPPO(
+        "MlpPolicy", _cartpole(), attack_eps=0.2, warmup_fraction=0.0, sa_loss="authors", **SMALL
+    ).learn(128)
+    # per sample, sum p log p >= -log |A| and p(x) . p(x_adv) is in (0, 1], so the mean over
+    # samples and the |A| = 2 actions lies in [-(log 2 + 1) / 2, 0)
+    assert -(np.log(2.0) + 1.0) / 2.0 <= model.logger.name_to_value["train/sa_kl"] < 0.0
+    pendulum = make_vec_env("Pendulum-v1", n_envs=1, seed=0)
+    with pytest.raises(ValueError, match="Discrete action space"):
+        SAPPO("MlpPolicy", pendulum, attack_eps=0.2, sa_loss="authors", **SMALL)

@@ -175,11 +175,14 @@ def run_jax(
     weights: tuple[Any, Any] = (1.0, 0.0),
     active: bool = False,
     sa_kappa: float | None = None,
+    sa_loss: str = "kl",
 ) -> tuple[Any, list[tuple[Any, losses.LossInfo, Any, Any]]]:
     """The optimiser steps of SB3's ``train()`` on the rows in ``orders``, one step per order."""
 
     def objective(p, batch, disturbed):  # noqa: ANN001, ANN202
-        return losses.loss(net, p, batch, config, robust, disturbed, weights, active, sa_kappa)
+        return losses.loss(
+            net, p, batch, config, robust, disturbed, weights, active, sa_kappa, sa_loss=sa_loss
+        )
 
     value_and_grad = jax.jit(jax.value_and_grad(objective, has_aux=True))
     opt_state = tx.init(params)
@@ -483,8 +486,10 @@ def test_lra2c_kd(observations: np.ndarray, gradient: str, active: bool) -> None
         assert "train/robust_loss" not in logs
 
 
-def test_sappo_kl_term(observations: np.ndarray) -> None:
-    """SA-PPO's ``kappa * KL(pi(x) || pi(x_adv))`` with the attack's output given to both sides."""
+@pytest.mark.parametrize("sa_loss", ["kl", "authors"])
+def test_sappo_kl_term(observations: np.ndarray, sa_loss: str) -> None:
+    """SA-PPO's ``kappa * KL(pi(x) || pi(x_adv))`` (or the authors' ``KLDivLoss`` on
+    probabilities) with the attack's output given to both sides."""
     n_epochs = 2
     orders = permutations(n_epochs)
     rng = np.random.default_rng(8)
@@ -498,6 +503,7 @@ def test_sappo_kl_term(observations: np.ndarray) -> None:
         kappa=0.5,
         attack_eps=1.0,
         warmup_fraction=0.0,
+        sa_loss=sa_loss,
     )
     model.make_attack = lambda eps=None: attack  # the SGLD attack's output, fixed
     model.num_timesteps, model._total_timesteps = N_ROWS, 10 * N_ROWS
@@ -515,6 +521,7 @@ def test_sappo_kl_term(observations: np.ndarray) -> None:
         noise=x_adv,
         active=True,
         sa_kappa=0.5,
+        sa_loss=sa_loss,
     )
     compare(model, NET, sb3_grads, params, steps)
     # the KL of the near-uniform initial policy is ~3e-5: float32 cancellation, hence atol

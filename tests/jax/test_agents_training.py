@@ -183,3 +183,9 @@ def test_train_config_of_an_sappo_model_carries_its_attack() -> None:
         kappa=0.1, attack_eps=2.0, attack_steps=10, attack_norm="l2", attack_method="sgld"
     )
     assert train_config.lexicographic.warmup_fraction == pytest.approx(1 / 3)
+    authors = resolve_run_config(
+        "sa_ppo_k1", ENV_ID, 0, "paper", ["n_timesteps=4096", "method_options.sa_loss=authors"]
+    )
+    assert check_jax_config(authors).sa.loss == "authors"
+    with pytest.raises(ValueError, match="'kl' or 'authors'"):
+        losses.SAConfig(loss="kldiv")

@@ -14,6 +14,8 @@ default, as in the paper's Appendix C); the outer gradient then flows through bo
 ``pi(x)`` and ``pi(x_adv)`` with ``x_adv`` held fixed (Danskin's theorem), and the KL is the exact
 one of the two action distributions, computed from their logits / log-std
 (:func:`lrpg.disturbances.policy_kl`), not the authors' ``KLDivLoss`` on probabilities.
+``sa_loss="authors"`` takes the authors' term instead (:func:`authors_sa_loss`, discrete
+actions only), so that the two can be compared.
 
 SA-PPO is *not* lexicographic: the regulariser has the fixed weight ``kappa`` (the paper tries
 kappa in {0.1, 1, 2} and keeps the best per table entry). It shares LRPG's warm-up (the term is
@@ -28,6 +30,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import (
@@ -40,9 +43,41 @@ from stable_baselines3.common.type_aliases import (
 from lrpg._checks import NONNEGATIVE, POSITIVE, UNIT_INTERVAL, check_number
 from lrpg.algorithms._lrpg import ExtraLoss, PolicyEvaluation
 from lrpg.algorithms.ppo import LRPPO
-from lrpg.disturbances import KLAttack, policy_kl
+from lrpg.disturbances import KLAttack, action_distributions, policy_kl
 
 SelfSAPPO = TypeVar("SelfSAPPO", bound="SAPPO")
+
+#: the regularisers ``sa_loss`` names: Zhang et al.'s KL, or the authors' code's term
+SA_LOSSES = ("kl", "authors")
+
+
+def authors_sa_loss(policy: Any, obs: th.Tensor, x_adv: th.Tensor) -> th.Tensor:
+    """The authors' SA-PPO term (``SAPPOAgent.sa_loss``): ``torch.nn.KLDivLoss()(pi(x_adv),
+    pi(x))``, i.e. ``mean over samples and actions of p(x) * (log p(x) - p(x_adv))``.
+
+    Their code hands ``KLDivLoss`` (which expects log-probabilities as its input) the actor's
+    probabilities at ``x_adv`` and averages over every element (``reduction='mean'``: over the
+    batch *and* the actions), with the clean-side probabilities as a fixed target. Its gradient
+    is ``-p(x) / (n * |A|)`` on ``p(x_adv)``: it raises the adversarial probability of the
+    actions the policy favours at ``x`` (a gentle pull towards agreement, bounded, with no
+    penalty on where else the mass goes), where the KL of :class:`SAPPO`'s default grows without
+    bound as ``pi(x_adv)`` departs from ``pi(x)``. The target is the current policy at ``x``,
+    detached; the authors' is the rollout's ``pi`` (SB3's buffer keeps only the taken action's
+    log-probability), the same before the first gradient step of an update and close after it.
+    Discrete (one ``Categorical``) action spaces only, as in the paper's MiniGrid runs.
+
+    :raises ValueError: for a policy whose actions are not one categorical distribution.
+    """
+    with th.no_grad():
+        clean = action_distributions(policy, obs)
+    disturbed = action_distributions(policy, x_adv)
+    if len(clean) != 1 or not isinstance(clean[0], th.distributions.Categorical):
+        raise ValueError(
+            "sa_loss='authors' needs a Discrete action space (one categorical distribution); "
+            "use sa_loss='kl'"
+        )
+    target = clean[0].probs
+    return (th.xlogy(target, target) - target * disturbed[0].probs).mean()
 
 
 def default_attack_eps(env: Any) -> float:
@@ -87,8 +122,12 @@ class SAPPO(LRPPO):
     :param eps_ramp_fraction: after the warm-up, the attack radius grows linearly from 0 to
         ``attack_eps`` over this fraction of the total steps (Zhang et al.'s eps scheduler);
         0 (default) uses the full radius at once.
+    :param sa_loss: ``"kl"`` (default): ``KL(pi(x) || pi(x_adv))``, Zhang et al.'s; or
+        ``"authors"``: the authors' code's ``KLDivLoss`` on probabilities
+        (:func:`authors_sa_loss`; Discrete actions only). The attack is the same for both.
 
-    Logged: ``train/sa_kl`` (the regulariser's KL, mean over minibatches), ``train/sa_eps`` (the
+    Logged: ``train/sa_kl`` (the regulariser's value, the KL or the authors' term, mean over
+        minibatches), ``train/sa_eps`` (the
     radius used) and ``train/sa_weight`` (kappa after the warm-up, 0 before).
     """
 
@@ -126,9 +165,13 @@ class SAPPO(LRPPO):
         attack_method: str = "sgld",
         warmup_fraction: float = 1.0 / 3.0,
         eps_ramp_fraction: float = 0.0,
+        sa_loss: str = "kl",
         _init_setup_model: bool = True,
     ):
         self.kappa = check_number("kappa", kappa, NONNEGATIVE)
+        if sa_loss not in SA_LOSSES:
+            raise ValueError(f"sa_loss must be one of {list(SA_LOSSES)}, got {sa_loss!r}")
+        self.sa_loss = sa_loss
         self.attack_eps = (
             None if attack_eps is None else check_number("attack_eps", attack_eps, POSITIVE)
         )
@@ -174,6 +217,11 @@ class SAPPO(LRPPO):
         super()._setup_model()
         if self.attack_eps is None and self.env is not None:
             self.attack_eps = default_attack_eps(self.env)
+        if self.sa_loss == "authors" and not isinstance(self.action_space, spaces.Discrete):
+            raise ValueError(
+                "sa_loss='authors' needs a Discrete action space (the authors' term compares "
+                f"categorical probabilities), got {self.action_space}; use sa_loss='kl'"
+            )
 
     @property
     def warmup_fraction(self) -> float:
@@ -211,8 +259,9 @@ class SAPPO(LRPPO):
     def lrpg_terms(
         self, rollout_data: RolloutBufferSamples, actions: th.Tensor, evaluation: PolicyEvaluation
     ) -> ExtraLoss | None:
-        """``kappa * mean_x KL(pi(x) || pi(x_adv))``, or ``None`` (upstream PPO's loss) when
-        ``kappa == 0``, during the warm-up, or while the ramped radius is still 0."""
+        """``kappa * mean_x KL(pi(x) || pi(x_adv))`` (or the authors' term, ``sa_loss``), or
+        ``None`` (upstream PPO's loss) when ``kappa == 0``, during the warm-up, or while the
+        ramped radius is still 0."""
         active = self.kappa > 0.0 and self.robust_active
         eps = self.current_attack_eps() if active else 0.0
         if eps <= 0.0:
@@ -222,7 +271,10 @@ class SAPPO(LRPPO):
         x_adv = self.make_attack(eps).perturb(
             obs, policy=self.policy, generator=self._lrpg_generator
         )
-        kl = policy_kl(self.policy, obs, x_adv).mean()
+        if self.sa_loss == "authors":
+            kl = authors_sa_loss(self.policy, obs, x_adv)
+        else:
+            kl = policy_kl(self.policy, obs, x_adv).mean()
         self._log("sa_kl", kl.item())
         self._log("sa_eps", eps)
         self._log("sa_weight", self.kappa)

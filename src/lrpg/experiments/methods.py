@@ -61,6 +61,7 @@ SA_PPO_OPTION_TYPES: dict[str, tuple[type, ...]] = {
     "attack_method": (str,),
     "warmup_fraction": (int, float),
     "eps_ramp_fraction": (int, float),
+    "sa_loss": (str,),
 }
 
 _SA_PPO = re.compile(r"^sa_ppo_k(?P<kappa>\d+(\.\d+)?)$")

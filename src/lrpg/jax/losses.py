@@ -27,6 +27,7 @@ from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.special import xlogy
 
 from lrpg.jax.networks import ActorCritic, Params, categorical, entropy
 
@@ -144,6 +145,8 @@ class SAConfig:
     :param attack_noise: SGLD's noise scale (:class:`lrpg.disturbances.KLAttack`'s ``noise``).
     :param eps_ramp_fraction: after the warm-up, the radius grows linearly from 0 to
         ``attack_eps`` over this fraction of the total steps (0: ``attack_eps`` at once).
+    :param loss: ``"kl"`` (Zhang et al.'s KL) or ``"authors"`` (the authors' ``KLDivLoss`` on
+        probabilities, :func:`lrpg.algorithms.sappo.authors_sa_loss`).
     """
 
     kappa: float = 1.0
@@ -153,8 +156,11 @@ class SAConfig:
     attack_method: str = "sgld"
     attack_noise: float = 0.1
     eps_ramp_fraction: float = 0.0
+    loss: str = "kl"
 
     def __post_init__(self) -> None:
+        if self.loss not in ("kl", "authors"):
+            raise ValueError(f"SA-PPO's loss must be 'kl' or 'authors', got {self.loss!r}")
         if self.attack_norm not in ("l2", "linf") or self.attack_method not in ("sgld", "pgd"):
             raise ValueError(
                 "attack_norm must be 'l2'/'linf' and attack_method 'sgld'/'pgd', got "
@@ -180,6 +186,7 @@ class SAConfig:
             attack_method=str(model.attack_method),
             attack_noise=float(attack.noise),
             eps_ramp_fraction=float(model.eps_ramp_fraction),
+            loss=str(model.sa_loss),
         )
 
     def eps_at(self, num_timesteps: Any, total_timesteps: Any, warmup_fraction: float) -> Any:
@@ -252,6 +259,7 @@ def loss(
     weights: tuple[Any, Any] = (1.0, 0.0),
     active: Any = False,
     sa_kappa: float | None = None,
+    sa_loss: str = "kl",
 ) -> tuple[jnp.ndarray, LossInfo]:
     """One minibatch's loss of SB3's PPO / A2C, or of LR-PPO / LR-A2C (eq. 8).
 
@@ -267,10 +275,16 @@ def loss(
     :param sa_kappa: SA-PPO instead of LRPG (:class:`lrpg.SAPPO`): the loss is PPO's plus
         ``kappa * mean KL(pi(x) || pi(x_adv))`` where ``active``, with ``x_adv = disturbed``
         (the attack's output, held fixed) and the gradient through both sides.
-    :return: ``(loss, info)``; with ``sa_kappa``, ``info.robust_loss`` is the KL.
+    :param sa_loss: ``"kl"``, or ``"authors"``: ``mean over samples and actions of p(x) *
+        (log p(x) - p(x_adv))`` with ``p(x)`` held fixed (the authors' ``KLDivLoss`` on
+        probabilities, :func:`lrpg.algorithms.sappo.authors_sa_loss`).
+    :return: ``(loss, info)``; with ``sa_kappa``, ``info.robust_loss`` is the KL (or the
+        authors' term).
     """
     if sa_kappa is not None and robust is not None:
         raise ValueError("loss takes robust (LRPG) or sa_kappa (SA-PPO), not both")
+    if sa_loss not in ("kl", "authors"):
+        raise ValueError(f"sa_loss must be 'kl' or 'authors', got {sa_loss!r}")
     obs = jnp.asarray(batch.observations, jnp.float32)
     n = obs.shape[0]
     two_sided = robust is not None or sa_kappa is not None
@@ -319,7 +333,11 @@ def loss(
     robust_loss, q_loss = zero, zero
     actor_loss = policy_loss + config.ent_coef * entropy_loss
     if sa_kappa is not None:
-        robust_loss = (probs_x * (log_probs - log_probs_y)).sum(axis=-1).mean()
+        if sa_loss == "authors":
+            target = jax.lax.stop_gradient(probs_x)
+            robust_loss = (xlogy(target, target) - target * probs_y).mean()
+        else:
+            robust_loss = (probs_x * (log_probs - log_probs_y)).sum(axis=-1).mean()
         sa_term = jnp.where(active, sa_kappa * robust_loss, 0.0)
         total = actor_loss + config.vf_coef * value_loss + sa_term
     elif robust is None:

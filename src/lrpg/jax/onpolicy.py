@@ -415,7 +415,16 @@ class OnPolicy:
         def objective(params, batch, disturbed, weights):  # noqa: ANN001, ANN202
             if sa is not None:
                 return losses.loss(
-                    net, params, batch, c.loss, None, disturbed, weights, sa_on, sa.kappa
+                    net,
+                    params,
+                    batch,
+                    c.loss,
+                    None,
+                    disturbed,
+                    weights,
+                    sa_on,
+                    sa.kappa,
+                    sa_loss=sa.loss,
                 )
             return losses.loss(net, params, batch, c.loss, c.robust, disturbed, weights, active)
 
