@@ -1,0 +1,64 @@
+"""Columns of committed runs' training logs (``progress.csv``) at chosen steps, per agent: for
+statements such as "the training return fell from 0.90 at 266k steps to -0.63 at 299k once
+SA-PPO's term turned on" in results/README.md::
+
+    .venv/bin/python benchmarks/training_log_at.py results/table1-dynobs-ppo-800k \\
+        --method sa_ppo_k1 --steps 266240 268288 270336 299008 \\
+        --columns rollout/ep_rew_mean train/sa_kl
+
+Each value is the one logged at the last row whose ``time/total_timesteps`` is at or before the
+step (NaN when no row is, or the column is empty there, as ``rollout/ep_rew_mean`` is before
+an episode ends). SB3 logs one row per rollout, so a step between rows reads the earlier row.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import pandas as pd
+
+from lrpg.experiments.report.loading import find_runs
+
+STEP_COLUMN = "time/total_timesteps"
+
+
+def values_at(log: pd.DataFrame, steps: list[int], column: str) -> list[float]:
+    """``column`` of ``log`` at the last row at or before each of ``steps`` (NaN if none).
+
+    :raises ValueError: naming the column when the log has no such column.
+    """
+    if column not in log.columns:
+        raise ValueError(f"no column {column!r} in the training log; it has {list(log.columns)}")
+    log = log.sort_values(STEP_COLUMN)
+    out = []
+    for step in steps:
+        rows = log[log[STEP_COLUMN] <= step]
+        out.append(float(rows[column].iloc[-1]) if len(rows) else float("nan"))
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweeps", nargs="+")
+    parser.add_argument("--method", required=True, help="the runs' method, e.g. sa_ppo_k1")
+    parser.add_argument("--steps", type=int, nargs="+", required=True)
+    parser.add_argument("--columns", nargs="+", default=["rollout/ep_rew_mean"])
+    args = parser.parse_args()
+    rows = []
+    for run in find_runs(args.sweeps):
+        config = run.read_config()
+        if config["method"] != args.method:
+            continue
+        log = pd.read_csv(run.file("progress.csv"))
+        for column in args.columns:
+            values = values_at(log, args.steps, column)
+            rows.append([config["env_id"], config["seed"], column, *values])
+    if not rows:
+        raise SystemExit(f"no complete run of method {args.method!r} under {args.sweeps}")
+    table = pd.DataFrame(rows, columns=["env_id", "seed", "column", *args.steps])
+    print(table.sort_values(["env_id", "column", "seed"]).round(4).to_string(index=False))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
