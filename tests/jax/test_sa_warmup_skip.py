@@ -12,6 +12,8 @@ to ~1e-5 relative, not to the bit, because the pass's shapes change the arithmet
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -106,3 +108,21 @@ def test_the_skipping_program_leaves_the_attack_out() -> None:
         return lowered.as_text().count("stablehlo.while")
 
     assert whiles(True) < whiles(False)
+
+
+def test_the_warm_up_trains_the_same_agents_whatever_the_sa_loss() -> None:
+    """In a warm-up chunk the SA term is multiplied away; it is computed with the KL's formula
+    for ``sa_loss="authors"`` too, so that the warm-up (PPO) is one program and gives the same
+    agents to the bit (the authors' formula there once changed the rounding of the shared pass,
+    and the agents drifted apart within a few updates on Dynamic-Obstacles)."""
+    runs = []
+    for sa_loss in ("kl", "authors"):
+        config = dataclasses.replace(
+            sappo(warmup_fraction=1.0, updates=2),
+            env_id="MiniGrid-Dynamic-Obstacles-6x6-v0",
+            sa=losses.SAConfig(kappa=1.0, attack_eps=2.0, attack_steps=3, loss=sa_loss),
+        )
+        runs.append(train(config, seeds=[0], chunk=2))
+    (state_kl, metrics_kl), (state_authors, metrics_authors) = runs
+    assert_trees_equal(state_kl, state_authors)
+    assert_trees_equal(metrics_kl, metrics_authors)

@@ -411,6 +411,10 @@ class OnPolicy:
             )
             sa_eps = jnp.where(active & (sa.kappa > 0.0), sa_eps, 0.0)
         sa_on = sa_eps > 0.0
+        # a warm-up chunk multiplies the SA term away: computing it with the KL whatever
+        # sa.loss says compiles one program for every sa_loss, so their warm-ups (PPO) give the
+        # same agents to the bit (another formula there rounds the shared pass differently)
+        sa_loss = "kl" if skip_sa_attack or sa is None else sa.loss
 
         def objective(params, batch, disturbed, weights):  # noqa: ANN001, ANN202
             if sa is not None:
@@ -424,7 +428,7 @@ class OnPolicy:
                     weights,
                     sa_on,
                     sa.kappa,
-                    sa_loss=sa.loss,
+                    sa_loss=sa_loss,
                 )
             return losses.loss(net, params, batch, c.loss, c.robust, disturbed, weights, active)
 
