@@ -187,5 +187,5 @@ def test_train_config_of_an_sappo_model_carries_its_attack() -> None:
         "sa_ppo_k1", ENV_ID, 0, "paper", ["n_timesteps=4096", "method_options.sa_loss=authors"]
     )
     assert check_jax_config(authors).sa.loss == "authors"
-    with pytest.raises(ValueError, match="'kl' or 'authors'"):
+    with pytest.raises(ValueError, match="loss must be one of"):
         losses.SAConfig(loss="kldiv")

@@ -133,6 +133,10 @@ class RobustConfig:
         return self.objective == "kd"
 
 
+#: SA-PPO's regularisers (``SAPPO``'s ``sa_loss``): Zhang et al.'s KL, or the authors' term
+SA_LOSSES = ("kl", "authors")
+
+
 @dataclasses.dataclass(frozen=True)
 class SAConfig:
     """SA-PPO's regulariser (:class:`lrpg.SAPPO`): its weight and the attack that finds ``x_adv``.
@@ -159,8 +163,8 @@ class SAConfig:
     loss: str = "kl"
 
     def __post_init__(self) -> None:
-        if self.loss not in ("kl", "authors"):
-            raise ValueError(f"SA-PPO's loss must be 'kl' or 'authors', got {self.loss!r}")
+        if self.loss not in SA_LOSSES:
+            raise ValueError(f"SA-PPO's loss must be one of {list(SA_LOSSES)}, got {self.loss!r}")
         if self.attack_norm not in ("l2", "linf") or self.attack_method not in ("sgld", "pgd"):
             raise ValueError(
                 "attack_norm must be 'l2'/'linf' and attack_method 'sgld'/'pgd', got "
@@ -283,8 +287,8 @@ def loss(
     """
     if sa_kappa is not None and robust is not None:
         raise ValueError("loss takes robust (LRPG) or sa_kappa (SA-PPO), not both")
-    if sa_loss not in ("kl", "authors"):
-        raise ValueError(f"sa_loss must be 'kl' or 'authors', got {sa_loss!r}")
+    if sa_loss not in SA_LOSSES:
+        raise ValueError(f"sa_loss must be one of {list(SA_LOSSES)}, got {sa_loss!r}")
     obs = jnp.asarray(batch.observations, jnp.float32)
     n = obs.shape[0]
     two_sided = robust is not None or sa_kappa is not None
