@@ -612,6 +612,15 @@ def restore_logs(checkpoint: Path, run_path: Path, model: Any) -> None:
             writer.file_handler.flush()
 
 
+def train_seconds_so_far(earlier_seconds: float | None, started: float) -> float | None:
+    """A run's training wall time so far: ``earlier_seconds`` (the processes before this one)
+    plus this process's since ``started`` (a ``time.perf_counter()`` reading); None when the
+    earlier time is unknown (a resume from a checkpoint that predates the record)."""
+    if earlier_seconds is None:
+        return None
+    return earlier_seconds + time.perf_counter() - started
+
+
 def checkpoint_train_seconds(checkpoint: str | os.PathLike[str]) -> float | None:
     """The training wall time a checkpoint (SB3's or JAX's) records, summed over the processes
     that trained the run up to it; None for a checkpoint written before it was recorded.
@@ -714,11 +723,9 @@ class Checkpointer:
         self.written: list[int] = []
 
     def train_seconds(self) -> float | None:
-        """The run's training wall time so far: the earlier processes' and this one's since
-        :meth:`install`; None when the earlier time is unknown."""
-        if self.earlier_seconds is None:
-            return None
-        return self.earlier_seconds + time.perf_counter() - self.started
+        """The run's training wall time so far (:func:`train_seconds_so_far`), this process's
+        counted from :meth:`install`."""
+        return train_seconds_so_far(self.earlier_seconds, self.started)
 
     def next_due(self) -> int | None:
         if not self.every:
@@ -754,6 +761,7 @@ __all__ = [
     "Checkpointer",
     "checkpoint_problems",
     "checkpoint_train_seconds",
+    "train_seconds_so_far",
     "decode",
     "encode",
     "latest_checkpoint",

@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from lrpg.experiments.checkpoint import train_seconds_so_far
 from lrpg.experiments.jax_checkpoint import (
     restored_metrics,
     restored_state,
@@ -312,7 +313,7 @@ def train_cell(
             slowest[program] = max(slowest.get(program, 0.0), elapsed)
             done += length
             write_cell_checkpoints(
-                runs, seeds, state, history, done, _total(earlier_seconds, start)
+                runs, seeds, state, history, done, train_seconds_so_far(earlier_seconds, start)
             )
             written.append(int(done * per_update))
             bar.update(length * per_update)
@@ -320,7 +321,7 @@ def train_cell(
         resumed_at = 0 if checkpoints is None else checkpoints[0]["updates_done"] * per_update
         metrics = jax.tree.map(lambda *m: np.concatenate(m), *history)
         train_seconds = time.perf_counter() - start
-        total_seconds = _total(earlier_seconds, start)
+        total_seconds = train_seconds_so_far(earlier_seconds, start)
         cpu_seconds = time.process_time() - cpu_start
         device = str(jax.devices()[0])
         state = jax.device_get(state)
@@ -360,12 +361,6 @@ def train_cell(
     finally:
         env.close()
     return timings
-
-
-def _total(earlier_seconds: float | None, start: float) -> float | None:
-    """The training wall time so far: ``earlier_seconds`` (other processes) plus this
-    process's since ``start``; None when the earlier time is unknown."""
-    return None if earlier_seconds is None else earlier_seconds + time.perf_counter() - start
 
 
 def _bar(total: int, progress: bool, desc: str) -> Any:
