@@ -172,7 +172,7 @@ def test_a_hung_compiled_call_is_dispatched_again_and_then_refused() -> None:
         def is_ready(self) -> bool:
             return False
 
-    assert not wait_until_ready([NeverReady()], timeout_s=0.05, poll_s=0.01)
+    assert not wait_until_ready([NeverReady()], timeout_s=0.05, poll_s=0.01, cpu_clock=lambda: 0.0)
     assert wait_until_ready([jnp.ones(2)], timeout_s=0.05)
     import jax
 
@@ -192,6 +192,43 @@ def test_a_hung_compiled_call_is_dispatched_again_and_then_refused() -> None:
     assert new_state == 6 and calls == [5, 5]  # the retry started from the same state
     with pytest.raises(XLAHangError, match="no progress"):
         run_guarded(call, 5, timeout_s=0.01, retries=1, wait=lambda leaves, t: False)
+
+
+def test_a_slow_call_that_keeps_computing_is_not_taken_for_a_hang() -> None:
+    """Past its time limit a call counts as hung only when the process used (almost) no CPU
+    since the last check: a busy call is waited for, through several rechecks, and one that
+    stops using CPU (the wedge of docs/jax.md) is given up one recheck later."""
+    from lrpg.experiments.jax_trainer import wait_until_ready
+
+    class ReadyAfter:
+        def __init__(self, polls: int) -> None:
+            self.polls = polls
+
+        def is_ready(self) -> bool:
+            self.polls -= 1
+            return self.polls < 0
+
+    class CPUClock:
+        """Every read adds ``step`` seconds of CPU, for ``busy_reads`` reads; then none."""
+
+        def __init__(self, step: float, busy_reads: int) -> None:
+            self.now, self.step, self.busy_reads = 0.0, step, busy_reads
+
+        def __call__(self) -> float:
+            if self.busy_reads > 0:
+                self.busy_reads -= 1
+                self.now += self.step
+            return self.now
+
+    timing = {"timeout_s": 0.02, "poll_s": 0.001, "recheck_s": 0.02}
+    # ready after about 0.2 s, ten times the limit, computing all along: waited for
+    busy = CPUClock(step=1.0, busy_reads=10**6)
+    assert wait_until_ready([ReadyAfter(200)], cpu_clock=busy, **timing)
+    assert busy.now >= 3.0  # it was past its limit and rechecked at least twice
+    # computing at first, then idle for good: refused, not waited for forever
+    assert not wait_until_ready([ReadyAfter(10**9)], cpu_clock=CPUClock(1.0, 3), **timing)
+    # a trickle of CPU (the polling loop's own) counts as idle: 1e-6 s per 0.02 s, against 2%
+    assert not wait_until_ready([ReadyAfter(10**9)], cpu_clock=CPUClock(1e-6, 10**6), **timing)
 
 
 @pytest.mark.slow

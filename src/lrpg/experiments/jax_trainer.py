@@ -32,7 +32,7 @@ import functools
 import io
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +66,15 @@ FIRST_CALL_HANG_S = 900.0
 HANG_FACTOR = 20.0
 MIN_HANG_S = 120.0
 
+#: a call past its time limit counts as hung only if this process used less than this fraction
+#: of one core over the last window: the wedge of docs/jax.md ("The hang on the CPU") leaves
+#: every XLA thread idle, while a call that is merely slow (a loaded machine: the first SA-PPO
+#: chunk of a resumed cell took over 900 s at a load of 10 on 2 cores) keeps computing
+HUNG_CPU_FRACTION = 0.02
+
+#: seconds over which a call past its time limit is watched again before it counts as hung
+BUSY_RECHECK_S = 120.0
+
 #: how often a hung call is dispatched again in the same process before the cell fails. 0: in
 #: the one case measured (the batched-QR deadlock of docs/jax.md, since fixed) the re-dispatched
 #: call wedged too, so the cell fails at once with an error that says to run the command again
@@ -77,18 +86,37 @@ class XLAHangError(RuntimeError):
     """A compiled call's result never arrived (docs/jax.md, "The hang on the CPU")."""
 
 
-def wait_until_ready(leaves: Sequence[Any], timeout_s: float, poll_s: float = 0.05) -> bool:
-    """Whether every array in ``leaves`` became ready within ``timeout_s`` (polling
-    ``is_ready()``, so a wedged XLA computation cannot block the caller forever).
+def wait_until_ready(
+    leaves: Sequence[Any],
+    timeout_s: float,
+    poll_s: float = 0.05,
+    recheck_s: float = BUSY_RECHECK_S,
+    hung_cpu_fraction: float = HUNG_CPU_FRACTION,
+    cpu_clock: Callable[[], float] = time.process_time,
+) -> bool:
+    """Whether every array in ``leaves`` became ready before the call counted as hung
+    (polling ``is_ready()``, so a wedged XLA computation cannot block the caller forever).
+
+    A call counts as hung once ``timeout_s`` have passed *and* this process used less than
+    ``hung_cpu_fraction`` of one core (``cpu_clock``: every thread's CPU time) since the last
+    check; while it keeps computing it is watched again every ``recheck_s`` seconds. So a slow
+    call on a loaded machine is waited for, and a wedge, which uses no CPU, is still caught
+    (within ``timeout_s`` plus ``recheck_s`` of starting, or of wedging). On a GPU the host is
+    idle while the device computes: there the time limit alone decides, as before.
 
     Leaves without ``is_ready`` (typed PRNG key arrays) are skipped: the outputs of one compiled
     call become ready together, so the other leaves decide.
     """
     arrays = [leaf for leaf in leaves if hasattr(leaf, "is_ready")]
-    deadline = time.monotonic() + timeout_s
+    since, cpu_since = time.monotonic(), cpu_clock()
+    deadline = since + timeout_s
     while not all(leaf.is_ready() for leaf in arrays):
-        if time.monotonic() > deadline:
-            return False
+        now = time.monotonic()
+        if now > deadline:
+            cpu_now = cpu_clock()
+            if cpu_now - cpu_since < hung_cpu_fraction * (now - since):
+                return False
+            since, cpu_since, deadline = now, cpu_now, now + recheck_s
         time.sleep(poll_s)
     return True
 
@@ -101,8 +129,9 @@ def run_guarded(
     gives exactly the result the first call would have), up to ``retries`` times.
 
     This guards against a wedge of XLA's CPU runtime: the result never arrives while every XLA
-    thread sits idle. The one cause found (jaxlib's batched QR deadlocking XLA's thread pool,
-    docs/jax.md) is avoided by :meth:`lrpg.jax.onpolicy.OnPolicy.init_seeds`; the watchdog stays
+    thread sits idle (so :func:`wait_until_ready` waits on while the process keeps using CPU).
+    The one cause found (jaxlib's batched QR deadlocking XLA's thread pool, docs/jax.md) is
+    avoided by :meth:`lrpg.jax.onpolicy.OnPolicy.init_seeds`; the watchdog stays
     so that another such wedge fails the cell with a message naming the problem instead of
     waiting forever. A new dispatch in the same process did not help in the one case tried,
     hence ``retries=0`` by default.
@@ -116,13 +145,16 @@ def run_guarded(
         new_state, metrics = call(state)
         if wait(jax.tree.leaves((new_state, metrics)), timeout_s):
             return new_state, metrics
+        then = "dispatching it again" if attempt < retries else "giving up"
         print(
-            f"warning: a compiled JAX call made no progress for {timeout_s:.0f} s "
-            f"(attempt {attempt + 1} of {retries + 1}); dispatching it again (docs/jax.md)",
+            f"warning: a compiled JAX call made no progress (no result after {timeout_s:.0f} s "
+            f"and no CPU used at the last check; attempt {attempt + 1} of {retries + 1}); "
+            f"{then} (docs/jax.md)",
             flush=True,
         )
     raise XLAHangError(
-        f"a compiled JAX call made no progress for {timeout_s:.0f} s, {retries + 1} times; "
+        f"a compiled JAX call made no progress (no result after {timeout_s:.0f} s and no CPU "
+        f"used), {retries + 1} times; "
         "run the same command again (finished cells are kept; docs/jax.md, 'The hang on the CPU')"
     )
 
