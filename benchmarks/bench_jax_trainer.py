@@ -137,7 +137,7 @@ class JaxAgents:
         env = make_train_env(config, None)
         model = build_model(config, env)
         env.close()
-        self.config = TrainConfig.from_sb3(model, ENV_ID, config["hyperparams"]["n_timesteps"])
+        self.config = TrainConfig.from_sb3(model, ENV_ID, config.n_timesteps)
         trainer = OnPolicy(self.config)
         self.n_agents, self.updates = n_agents, updates
         self.steps = n_agents * updates * self.config.n_steps * self.config.n_envs
