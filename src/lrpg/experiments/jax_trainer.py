@@ -100,9 +100,10 @@ def wait_until_ready(
     A call counts as hung once ``timeout_s`` have passed *and* this process used less than
     ``hung_cpu_fraction`` of one core (``cpu_clock``: every thread's CPU time) since the last
     check; while it keeps computing it is watched again every ``recheck_s`` seconds. So a slow
-    call on a loaded machine is waited for, and a wedge, which uses no CPU, is still caught
-    (within ``timeout_s`` plus ``recheck_s`` of starting, or of wedging). On a GPU the host is
-    idle while the device computes: there the time limit alone decides, as before.
+    call on a loaded machine is waited for, and a wedge, which uses no CPU, is still caught: at
+    the time limit when it wedged early, else within two rechecks of wedging. On a GPU, where
+    the host mostly waits while the device computes, the time limit should decide alone, as
+    before (not measured: no GPU was lent).
 
     Leaves without ``is_ready`` (typed PRNG key arrays) are skipped: the outputs of one compiled
     call become ready together, so the other leaves decide.
