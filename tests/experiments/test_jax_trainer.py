@@ -197,7 +197,8 @@ def test_a_hung_compiled_call_is_dispatched_again_and_then_refused() -> None:
 def test_a_slow_call_that_keeps_computing_is_not_taken_for_a_hang() -> None:
     """Past its time limit a call counts as hung only when the process used (almost) no CPU
     since the last check: a busy call is waited for, through several rechecks, and one that
-    stops using CPU (the wedge of docs/jax.md) is given up one recheck later."""
+    stops using CPU (the wedge of docs/jax.md) is given up at the first check that finds it
+    idle."""
     from lrpg.experiments.jax_trainer import wait_until_ready
 
     class ReadyAfter:
