@@ -233,9 +233,15 @@ def test_a_slow_call_that_keeps_computing_is_not_taken_for_a_hang() -> None:
 
 
 @pytest.mark.slow
-def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatch):
+@pytest.mark.parametrize("killed_while_writing", [False, True], ids=["between-calls", "writing"])
+def test_a_killed_cell_resumes_from_its_checkpoints_exactly(
+    tmp_path, monkeypatch, killed_while_writing
+):
     """Checkpoints after every compiled call; a cell killed after two of its three calls and
-    trained again resumes at update 2 and ends with the uninterrupted cell's weights and log."""
+    trained again resumes at update 2 and ends with the uninterrupted cell's weights and log.
+    Killed while writing the second call's checkpoints (the first run's written, the second's
+    not), it resumes both runs at update 1, the first from its previous checkpoint."""
+    from lrpg.experiments import jax_checkpoint
     from lrpg.experiments.jax_checkpoint import read_jax_checkpoint
     from lrpg.experiments.runner import run_name
 
@@ -268,18 +274,34 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(tmp_path, monkeypatc
             raise KeyboardInterrupt
         return guarded(*args, **kwargs)
 
-    monkeypatch.setattr(jax_trainer, "run_guarded", dies_at_the_third_call)
+    writes = {"n": 0}
+    write = jax_checkpoint.write_jax_checkpoint
+
+    def dies_writing_the_fourth(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        writes["n"] += 1  # two runs: the fourth write is the second run's after the 2nd call
+        if writes["n"] == 4:
+            raise KeyboardInterrupt
+        return write(*args, **kwargs)
+
+    if killed_while_writing:
+        monkeypatch.setattr(jax_checkpoint, "write_jax_checkpoint", dies_writing_the_fourth)
+    else:
+        monkeypatch.setattr(jax_trainer, "run_guarded", dies_at_the_third_call)
     with pytest.raises(KeyboardInterrupt):
         train(killed)
     monkeypatch.setattr(jax_trainer, "run_guarded", guarded)
+    monkeypatch.setattr(jax_checkpoint, "write_jax_checkpoint", write)
+    resumed = 1 if killed_while_writing else 2  # the update both runs resume at
     checkpoint = read_jax_checkpoint(killed[0].path)
     assert checkpoint["updates_done"] == 2 and checkpoint["cell_seeds"] == [0, 1]
-    before = checkpoint["train_seconds"]
+    behind = read_jax_checkpoint(killed[1].path)
+    assert behind["updates_done"] == resumed
+    before = behind["train_seconds"]
     assert before > 0
     assert [run.claim(c) for run, c in zip(killed, configs, strict=True)] == ["checkpoint"] * 2
     timings = train(killed)
-    assert [t["resumed_at"] for t in timings] == [512, 512]
-    assert [t["checkpoints"] for t in timings] == [[768]] * 2
+    assert [t["resumed_at"] for t in timings] == [256 * resumed] * 2
+    assert [t["checkpoints"] for t in timings] == [[256 * u for u in range(resumed + 1, 4)]] * 2
     # the total adds the killed process's time (from the checkpoint) to this one's
     for timing in timings:
         assert timing["train_seconds_total"] - before >= timing["train_seconds"] > 0

@@ -39,7 +39,8 @@ uninterrupted one, and ``state.json`` says so (``envs_restored: false``).
 The ``CHECKPOINT`` marker is written last and records the SHA-256 of every file; a checkpoint
 whose files do not match it is ignored (the run then starts afresh, as before checkpoints
 existed). A checkpoint is written to ``checkpoint.tmp/`` and swapped into ``checkpoint/``
-(the previous one kept as ``checkpoint.old/`` until the swap is complete).
+(the previous one kept as ``checkpoint.old/`` until the swap is complete; a JAX cell's runs
+keep it as ``checkpoint.prev/``, :mod:`lrpg.experiments.jax_checkpoint`).
 """
 
 from __future__ import annotations
@@ -63,6 +64,8 @@ from lrpg.experiments.artifacts import apply_training_state, file_digest, traini
 from lrpg.experiments.replay import replay_layer
 
 CHECKPOINT_DIR = "checkpoint"
+#: the checkpoint before the latest, where one is kept (``commit_checkpoint(keep_previous=True)``)
+PREVIOUS_CHECKPOINT_DIR = "checkpoint.prev"
 CHECKPOINT_MARKER = "CHECKPOINT"
 #: the default of ``hyperparams.checkpoint_fraction``: a checkpoint at least every 10% of steps
 DEFAULT_CHECKPOINT_FRACTION = 0.1
@@ -513,9 +516,16 @@ def start_checkpoint(run_path: Path) -> Path:
     return tmp
 
 
-def commit_checkpoint(run_path: Path, files: list[str], num_timesteps: int) -> Path:
+def commit_checkpoint(
+    run_path: Path, files: list[str], num_timesteps: int, keep_previous: bool = False
+) -> Path:
     """Seal ``checkpoint.tmp/`` (its ``files`` written) with the ``CHECKPOINT`` marker and swap it
-    into ``checkpoint/``, the previous one kept as ``checkpoint.old/`` until the swap is done."""
+    into ``checkpoint/``, the previous one kept as ``checkpoint.old/`` until the swap is done.
+
+    ``keep_previous``: keep the replaced checkpoint as ``checkpoint.prev/`` (the JAX trainer's,
+    so that a cell killed while its runs' checkpoints were being written can resume all of them
+    at the update they share; :func:`lrpg.experiments.jax_checkpoint.resume_point`).
+    """
     from lrpg.experiments.rundir import atomic_write_json, fsync_dir
 
     final = run_path / CHECKPOINT_DIR
@@ -534,6 +544,11 @@ def commit_checkpoint(run_path: Path, files: list[str], num_timesteps: int) -> P
         os.replace(final, old)
     os.replace(tmp, final)
     fsync_dir(run_path)
+    if keep_previous and old.is_dir():
+        previous = run_path / PREVIOUS_CHECKPOINT_DIR
+        shutil.rmtree(previous, ignore_errors=True)
+        os.replace(old, previous)
+        fsync_dir(run_path)
     shutil.rmtree(old, ignore_errors=True)
     return final
 
@@ -570,7 +585,12 @@ def latest_checkpoint(run_path: str | os.PathLike[str]) -> Path | None:
 
 def remove_checkpoints(run_path: str | os.PathLike[str]) -> None:
     """Delete the run's checkpoints (once the trained model is in place and marked)."""
-    for name in (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old", f"{CHECKPOINT_DIR}.tmp"):
+    for name in (
+        CHECKPOINT_DIR,
+        f"{CHECKPOINT_DIR}.old",
+        f"{CHECKPOINT_DIR}.tmp",
+        PREVIOUS_CHECKPOINT_DIR,
+    ):
         shutil.rmtree(Path(run_path) / name, ignore_errors=True)
 
 

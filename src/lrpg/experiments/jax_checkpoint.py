@@ -19,6 +19,11 @@ The training step is a pure function of the state, so a cell resumed from ``upda
 computes exactly the updates the uninterrupted cell computes (tested). A cell resumes only when
 every run it trains has a checkpoint of the same cell (the same seeds, the same update count);
 otherwise its runs train from the start.
+
+The runs' checkpoints are written one after another, so a cell killed in between leaves the runs
+already written one chunk ahead of the others. Each run therefore keeps its checkpoint before the
+latest (``checkpoint.prev/``), and :func:`resume_point` resumes such a cell from the update every
+run has, losing one chunk instead of the whole cell.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ import numpy as np
 
 from lrpg.experiments.checkpoint import (
     CHECKPOINT_STATE,
+    PREVIOUS_CHECKPOINT_DIR,
+    checkpoint_problems,
     commit_checkpoint,
     latest_checkpoint,
     start_checkpoint,
@@ -81,7 +88,10 @@ def write_jax_checkpoint(
         },
     )
     return commit_checkpoint(
-        run_path, [STATE_FILE, METRICS_FILE, CHECKPOINT_STATE], int(num_timesteps)
+        run_path,
+        [STATE_FILE, METRICS_FILE, CHECKPOINT_STATE],
+        int(num_timesteps),
+        keep_previous=True,
     )
 
 
@@ -171,11 +181,17 @@ def write_cell_checkpoints(
         )
 
 
-def read_jax_checkpoint(run_path: str | Path) -> dict[str, Any] | None:
+def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[str, Any] | None:
     """The run's complete JAX checkpoint: ``updates_done``, ``cell_seeds``, ``train_seconds``
     (None in a checkpoint written before it was recorded), ``state`` and ``metrics`` (lists of
-    arrays); None when it has none (or an SB3 checkpoint)."""
-    folder = latest_checkpoint(run_path)
+    arrays); None when it has none (or an SB3 checkpoint). ``previous``: the one before the
+    latest (``checkpoint.prev/``) instead."""
+    if previous:
+        folder: Path | None = Path(run_path) / PREVIOUS_CHECKPOINT_DIR
+        if not folder.is_dir() or checkpoint_problems(folder):
+            folder = None
+    else:
+        folder = latest_checkpoint(run_path)
     if folder is None or not (folder / STATE_FILE).is_file():
         return None
     info = json.loads((folder / CHECKPOINT_STATE).read_text())
@@ -196,13 +212,26 @@ def _seconds(value: Any) -> float | None:
 
 def resume_point(runs: Sequence[Any], seeds: Sequence[int]) -> list[dict[str, Any]] | None:
     """Each run's checkpoint when the cell can resume (every run has one, of this cell's seeds,
-    at the same update count), else None."""
-    checkpoints = [read_jax_checkpoint(run.path) for run in runs]
-    if any(c is None for c in checkpoints):
+    at the same update count), else None.
+
+    When the runs' latest checkpoints differ (the cell was killed while writing them), the cell
+    resumes at the earliest of them: the runs that are ahead give their previous checkpoint,
+    which must be at that update.
+    """
+    latest = [read_jax_checkpoint(run.path) for run in runs]
+    if any(c is None for c in latest):
         return None
-    done = {c["updates_done"] for c in checkpoints}  # type: ignore[index]
-    same_cell = all(c["cell_seeds"] == list(seeds) for c in checkpoints)  # type: ignore[index]
-    return checkpoints if len(done) == 1 and same_cell else None  # type: ignore[return-value]
+    target = min(c["updates_done"] for c in latest if c is not None)
+    checkpoints: list[dict[str, Any]] = []
+    for run, checkpoint in zip(runs, latest, strict=True):
+        if checkpoint is not None and checkpoint["updates_done"] != target:
+            checkpoint = read_jax_checkpoint(run.path, previous=True)
+        if checkpoint is None or checkpoint["updates_done"] != target:
+            return None
+        if checkpoint["cell_seeds"] != list(seeds):
+            return None
+        checkpoints.append(checkpoint)
+    return checkpoints
 
 
 __all__ = [
