@@ -192,7 +192,10 @@ class Metrics(NamedTuple):
     """Per update: SB3's ``rollout/ep_rew_mean`` (NaN before an episode ended) and ``train/*``.
 
     ``sa_eps`` is SA-PPO's attack radius of the update (0 where the regulariser is off: the
-    warm-up, or no SA-PPO); ``loss.robust_loss`` is then its KL.
+    warm-up, or no SA-PPO); ``loss.robust_loss`` is then its KL (or the authors' term) where the
+    regulariser is on and 0 where it is off (a warm-up chunk that runs the attack, at radius
+    ~0, would otherwise report that attack's rounding, ~1e-9, where one that skips it reports
+    0).
     """
 
     num_timesteps: jnp.ndarray
@@ -477,12 +480,15 @@ class OnPolicy:
             epoch, carry, jax.random.split(key_epochs, c.epochs)
         )
         state = state._replace(params=params, opt_state=opt_state, lex=lex)
+        loss_info = jax.tree.map(jnp.mean, infos)
+        if sa is not None:  # an SA term that is off reports 0, not the rounding of a ~0 attack
+            loss_info = loss_info._replace(robust_loss=jnp.where(sa_on, loss_info.robust_loss, 0.0))
         metrics = Metrics(
             num_timesteps=state.num_timesteps,
             ep_rew_mean=self.ep_rew_mean(state),
             lam=lex.lam,
             k1_hat=jnp.where(lex.has_reference, lex.k1_hat, jnp.nan),
-            loss=jax.tree.map(jnp.mean, infos),
+            loss=loss_info,
             grad_norm=norms.mean(),
             sa_eps=sa_eps,
         )
