@@ -6,6 +6,7 @@ trained cell is tested end to end in ``test_jax_trainer.py``."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -15,6 +16,7 @@ from lrpg.experiments.checkpoint import (
     CHECKPOINT_DIR,
     PREVIOUS_CHECKPOINT_DIR,
     commit_checkpoint,
+    latest_checkpoint,
     remove_checkpoints,
     start_checkpoint,
 )
@@ -81,6 +83,33 @@ def test_a_cell_killed_while_writing_its_checkpoints_resumes_one_chunk_back(tmp_
         assert checkpoint["metrics"][0].shape == (1, 2)
 
 
+def test_a_run_killed_inside_its_swap_gives_the_checkpoint_it_replaced(tmp_path):
+    """s0 was killed after its new checkpoint (update 3) took ``checkpoint/``'s place and
+    before the replaced one (2) became ``checkpoint.prev/`` (still holding 1): the cell resumes
+    at 2 from ``checkpoint.old/``. Had the swap stopped before the new one was in place (no
+    ``checkpoint/``), ``checkpoint.old/`` is s0's latest and the cell resumes at 2 too."""
+    runs = _runs(tmp_path)
+    _write(runs[0], 0, 1)
+    first = tmp_path / "update-1"
+    shutil.copytree(runs[0].path / CHECKPOINT_DIR, first)
+    for seed, run in zip(SEEDS, runs, strict=True):
+        _write(run, seed, 2)
+    _write(runs[0], 0, 3)
+    s0 = runs[0].path
+    (s0 / PREVIOUS_CHECKPOINT_DIR).rename(s0 / f"{CHECKPOINT_DIR}.old")
+    shutil.copytree(first, s0 / PREVIOUS_CHECKPOINT_DIR)
+    assert read_jax_checkpoint(s0)["updates_done"] == 3
+    assert read_jax_checkpoint(s0, previous=True)["updates_done"] == 2
+    checkpoints = resume_point(runs, SEEDS)
+    assert _updates(checkpoints) == [2, 2, 2]
+    assert checkpoints[0]["state"][0].tolist() == [2.0] * 3
+
+    shutil.rmtree(s0 / CHECKPOINT_DIR)  # killed before the new one was in place
+    assert read_jax_checkpoint(s0)["updates_done"] == 2
+    assert read_jax_checkpoint(s0, previous=True)["updates_done"] == 1
+    assert _updates(resume_point(runs, SEEDS)) == [2, 2, 2]
+
+
 def test_a_cell_does_not_resume_from_checkpoints_that_share_no_update(tmp_path):
     """Two chunks apart (s0's previous checkpoint is at update 2, the others' latest at 1), a
     run without a checkpoint, or another cell's seeds: the cell trains from the start."""
@@ -108,7 +137,10 @@ def test_a_cell_does_not_resume_from_checkpoints_that_share_no_update(tmp_path):
     assert resume_point(behind, SEEDS) is None
 
 
-def test_a_damaged_previous_checkpoint_is_not_resumed_from(tmp_path):
+def test_a_damaged_checkpoint_is_not_resumed_from(tmp_path):
+    """A previous checkpoint whose file does not match its marker is not used; nor is a
+    previous one standing alone, without a latest (the run then has no checkpoint, as
+    :func:`lrpg.experiments.checkpoint.latest_checkpoint` says)."""
     runs = _runs(tmp_path)
     for seed, run in zip(SEEDS, runs, strict=True):
         _write(run, seed, 1)
@@ -116,6 +148,12 @@ def test_a_damaged_previous_checkpoint_is_not_resumed_from(tmp_path):
     (runs[0].path / PREVIOUS_CHECKPOINT_DIR / "jax_state.npz").write_bytes(b"not the file")
     assert read_jax_checkpoint(runs[0].path, previous=True) is None
     assert resume_point(runs, SEEDS) is None
+
+    _write(runs[1], 1, 2)
+    (runs[1].path / CHECKPOINT_DIR / "jax_state.npz").write_bytes(b"not the file")
+    assert latest_checkpoint(runs[1].path) is None
+    assert read_jax_checkpoint(runs[1].path) is None
+    assert read_jax_checkpoint(runs[1].path, previous=True) is None
 
 
 def test_only_jax_checkpoints_keep_the_previous_one_and_removal_takes_it(tmp_path):
