@@ -2,6 +2,7 @@ envs:
 - MiniGrid-LavaCrossingS9N1-v0
 methods:
 - lr_ppo_ku
+- lr_ppo_kg
 overrides:
 - method_options.lexicographic.k1_estimate=surrogate
 - method_options.lexicographic.reference=mean
