@@ -573,14 +573,22 @@ def checkpoint_problems(path: str | os.PathLike[str]) -> list[str]:
     return problems
 
 
+def complete_checkpoints(run_path: str | os.PathLike[str]) -> list[Path]:
+    """The run's complete checkpoint folders, newest first: ``checkpoint/``, then
+    ``checkpoint.old/`` (there only while a swap is in progress, or was killed in it: the one
+    ``checkpoint/`` replaced, or the latest if the new one is not in place yet), then
+    ``checkpoint.prev/`` (where kept); none when neither of the first two is complete."""
+    names = (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old", PREVIOUS_CHECKPOINT_DIR)
+    folders = [Path(run_path) / name for name in names]
+    complete = [folder for folder in folders if folder.is_dir() and not checkpoint_problems(folder)]
+    return complete if complete and complete[0].name != PREVIOUS_CHECKPOINT_DIR else []
+
+
 def latest_checkpoint(run_path: str | os.PathLike[str]) -> Path | None:
     """The run's complete checkpoint (``checkpoint/``, else ``checkpoint.old/`` when a swap was
     interrupted), or None."""
-    for name in (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old"):
-        candidate = Path(run_path) / name
-        if candidate.is_dir() and not checkpoint_problems(candidate):
-            return candidate
-    return None
+    folders = complete_checkpoints(run_path)
+    return folders[0] if folders else None
 
 
 def remove_checkpoints(run_path: str | os.PathLike[str]) -> None:
@@ -781,6 +789,7 @@ __all__ = [
     "Checkpointer",
     "checkpoint_problems",
     "checkpoint_train_seconds",
+    "complete_checkpoints",
     "train_seconds_so_far",
     "decode",
     "encode",

@@ -37,11 +37,9 @@ from typing import Any
 import numpy as np
 
 from lrpg.experiments.checkpoint import (
-    CHECKPOINT_DIR,
     CHECKPOINT_STATE,
-    PREVIOUS_CHECKPOINT_DIR,
-    checkpoint_problems,
     commit_checkpoint,
+    complete_checkpoints,
     start_checkpoint,
 )
 
@@ -186,7 +184,7 @@ def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[st
     (None in a checkpoint written before it was recorded), ``state`` and ``metrics`` (lists of
     arrays); None when it has none (or an SB3 checkpoint). ``previous``: the one before the
     latest instead (``checkpoint.prev/``, or ``checkpoint.old/`` after a swap was killed)."""
-    folders = _complete_checkpoints(run_path)
+    folders = complete_checkpoints(run_path)
     index = 1 if previous else 0
     folder = folders[index] if len(folders) > index else None
     if folder is None or not (folder / STATE_FILE).is_file():
@@ -201,18 +199,6 @@ def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[st
         "state": _leaves(folder / STATE_FILE),
         "metrics": _leaves(folder / METRICS_FILE),
     }
-
-
-def _complete_checkpoints(run_path: str | Path) -> list[Path]:
-    """The run's complete checkpoint folders, newest first: ``checkpoint/``, then
-    ``checkpoint.old/`` (only there while a swap is in progress, or was killed in it: the one
-    ``checkpoint/`` replaced, or the latest if the new one is not in place yet), then
-    ``checkpoint.prev/``; none without a latest one, as for
-    :func:`lrpg.experiments.checkpoint.latest_checkpoint` (whose folder is the first)."""
-    names = (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old", PREVIOUS_CHECKPOINT_DIR)
-    folders = [Path(run_path) / name for name in names]
-    complete = [folder for folder in folders if folder.is_dir() and not checkpoint_problems(folder)]
-    return complete if complete and complete[0].name != PREVIOUS_CHECKPOINT_DIR else []
 
 
 def _seconds(value: Any) -> float | None:
