@@ -12,6 +12,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+import lrpg.experiments.checkpoint as checkpoint_module
 from lrpg.experiments.checkpoint import (
     CHECKPOINT_DIR,
     PREVIOUS_CHECKPOINT_DIR,
@@ -154,6 +155,27 @@ def test_a_damaged_checkpoint_is_not_resumed_from(tmp_path):
     assert latest_checkpoint(runs[1].path) is None
     assert read_jax_checkpoint(runs[1].path) is None
     assert read_jax_checkpoint(runs[1].path, previous=True) is None
+
+
+def test_the_latest_checkpoint_is_found_without_reading_the_previous_one(tmp_path, monkeypatch):
+    """Asking for the latest checkpoint hashes only the folder it returns: the previous one is
+    verified only when it is asked for (resuming a killed cell)."""
+    (run,) = _runs(tmp_path)[:1]
+    _write(run, 0, 1)
+    _write(run, 0, 2)
+    hashed: list[str] = []
+    real_digest = checkpoint_module.file_digest
+
+    def recording_digest(path):
+        hashed.append(Path(path).parent.name)
+        return real_digest(path)
+
+    monkeypatch.setattr(checkpoint_module, "file_digest", recording_digest)
+    assert latest_checkpoint(run.path) == run.path / CHECKPOINT_DIR
+    assert read_jax_checkpoint(run.path)["updates_done"] == 2
+    assert hashed and set(hashed) == {CHECKPOINT_DIR}
+    assert read_jax_checkpoint(run.path, previous=True)["updates_done"] == 1
+    assert PREVIOUS_CHECKPOINT_DIR in hashed
 
 
 def test_only_jax_checkpoints_keep_the_previous_one_and_removal_takes_it(tmp_path):

@@ -54,7 +54,7 @@ import random
 import shutil
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -573,22 +573,30 @@ def checkpoint_problems(path: str | os.PathLike[str]) -> list[str]:
     return problems
 
 
-def complete_checkpoints(run_path: str | os.PathLike[str]) -> list[Path]:
-    """The run's complete checkpoint folders, newest first: ``checkpoint/``, then
+def complete_checkpoints(run_path: str | os.PathLike[str]) -> Iterator[Path]:
+    """The run's complete checkpoint folders, newest first, each verified (its files' SHA-256
+    against its marker) only when the caller asks for it: ``checkpoint/``, then
     ``checkpoint.old/`` (there only while a swap is in progress, or was killed in it: the one
     ``checkpoint/`` replaced, or the latest if the new one is not in place yet), then
-    ``checkpoint.prev/`` (where kept); none when neither of the first two is complete."""
+    ``checkpoint.prev/`` (where kept); none when neither of the first two is complete.
+
+    Lazy so that a caller wanting only the latest (:func:`latest_checkpoint`) does not hash the
+    previous one too."""
     names = (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old", PREVIOUS_CHECKPOINT_DIR)
-    folders = [Path(run_path) / name for name in names]
-    complete = [folder for folder in folders if folder.is_dir() and not checkpoint_problems(folder)]
-    return complete if complete and complete[0].name != PREVIOUS_CHECKPOINT_DIR else []
+    found_latest = False
+    for folder in (Path(run_path) / name for name in names):
+        if not folder.is_dir() or checkpoint_problems(folder):
+            continue
+        if not found_latest and folder.name == PREVIOUS_CHECKPOINT_DIR:
+            return  # a previous checkpoint serves only beside a latest one
+        found_latest = True
+        yield folder
 
 
 def latest_checkpoint(run_path: str | os.PathLike[str]) -> Path | None:
     """The run's complete checkpoint (``checkpoint/``, else ``checkpoint.old/`` when a swap was
-    interrupted), or None."""
-    folders = complete_checkpoints(run_path)
-    return folders[0] if folders else None
+    interrupted), or None; the older folders are not read."""
+    return next(complete_checkpoints(run_path), None)
 
 
 def remove_checkpoints(run_path: str | os.PathLike[str]) -> None:

@@ -29,6 +29,7 @@ run has, losing one chunk instead of the whole cell.
 from __future__ import annotations
 
 import io
+import itertools
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -184,9 +185,8 @@ def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[st
     (None in a checkpoint written before it was recorded), ``state`` and ``metrics`` (lists of
     arrays); None when it has none (or an SB3 checkpoint). ``previous``: the one before the
     latest instead (``checkpoint.prev/``, or ``checkpoint.old/`` after a swap was killed)."""
-    folders = complete_checkpoints(run_path)
     index = 1 if previous else 0
-    folder = folders[index] if len(folders) > index else None
+    folder = next(itertools.islice(complete_checkpoints(run_path), index, None), None)
     if folder is None or not (folder / STATE_FILE).is_file():
         return None
     info = json.loads((folder / CHECKPOINT_STATE).read_text())
