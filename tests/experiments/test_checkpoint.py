@@ -21,6 +21,7 @@ import pytest
 import torch
 
 import lrpg.experiments.checkpoint as checkpoint
+import lrpg.experiments.rundir as rundir
 from lrpg.experiments.artifacts import read_weights
 from lrpg.experiments.config import resolve_run_config
 from lrpg.experiments.rundir import ABORTED_DIR, RunDir
@@ -53,8 +54,8 @@ def _killed_after(n: int, monkeypatch) -> None:
     original = checkpoint.write_checkpoint
     written = {"n": 0}
 
-    def write_then_die(model, path, train_seconds=None):
-        out = original(model, path, train_seconds)
+    def write_then_die(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        out = original(*args, **kwargs)
         written["n"] += 1
         if written["n"] == n:
             raise KeyboardInterrupt("simulated kill")
@@ -144,9 +145,19 @@ def test_a_resumed_run_is_the_uninterrupted_run(method, env_id, extra, tmp_path,
         with pytest.raises(KeyboardInterrupt):
             execute_run(config, tmp_path / "killed")
     assert RunDir(tmp_path / "killed").state == "partial"
-    before = checkpoint.checkpoint_train_seconds(checkpoint.latest_checkpoint(tmp_path / "killed"))
+    latest = checkpoint.latest_checkpoint(tmp_path / "killed")
+    before = checkpoint.checkpoint_train_seconds(latest)
+    here = rundir.machine_description()
+    assert checkpoint.checkpoint_trained_on(latest) == [{"from_step": 0, "machine": here}]
+    other = {**here, "cpu": "another CPU"}  # resumed on another machine type
+    monkeypatch.setattr(rundir, "machine_description", lambda: other)
     resumed = execute_run(config, tmp_path / "killed")
     assert resumed["resumed_from"] == "checkpoint" and resumed["resumed_at"] == 256
+    assert whole["trained_on"] == [{"from_step": 0, "machine": here}]
+    pieces = [{"from_step": 0, "machine": here}, {"from_step": 256, "machine": other}]
+    assert resumed["trained_on"] == pieces
+    marker = json.loads((tmp_path / "killed" / "TRAINED").read_text())
+    assert marker["trained_on"] == pieces and marker["machine"] == other
     assert resumed["checkpoints"] == [384]
     # the training time of both processes: the killed one's (in its checkpoint) and this one's
     assert whole["train_seconds_total"] >= whole["train_seconds"] > 0
@@ -200,6 +211,30 @@ def test_the_training_time_of_a_checkpoint_without_one_is_unknown(tmp_path):
     known = checkpoint.Checkpointer(object(), tmp_path, 100, 0.0, earlier_seconds=12.5)
     known.install()
     assert known.train_seconds() >= 12.5
+
+
+def test_the_machines_that_trained_a_run_are_kept_piece_by_piece(tmp_path, monkeypatch):
+    """A fresh run is one piece; a resume on the same machine adds none, on another one a
+    piece from the step it resumed at; a resume from a checkpoint that predates the record
+    starts with an unknown machine. A checkpoint without the record reads as None."""
+    first, second = {"cpu": "A", "cores": 2}, {"cpu": "B", "cores": 2}
+    monkeypatch.setattr(rundir, "machine_description", lambda: first)
+    fresh = checkpoint.trained_on_so_far([], 0)
+    assert fresh == [{"from_step": 0, "machine": first}]
+    assert checkpoint.trained_on_so_far(fresh, 300) == fresh
+    monkeypatch.setattr(rundir, "machine_description", lambda: second)
+    moved = checkpoint.trained_on_so_far(fresh, 300)
+    assert moved == [{"from_step": 0, "machine": first}, {"from_step": 300, "machine": second}]
+    assert fresh == [{"from_step": 0, "machine": first}]  # the earlier pieces are not changed
+    assert checkpoint.trained_on_so_far(None, 500) == [
+        {"from_step": 0, "machine": None},
+        {"from_step": 500, "machine": second},
+    ]
+    state = tmp_path / checkpoint.CHECKPOINT_STATE
+    state.write_text(json.dumps({"train_seconds": 12.5}))
+    assert checkpoint.checkpoint_trained_on(tmp_path) is None
+    state.write_text(json.dumps({"trained_on": moved}))
+    assert checkpoint.checkpoint_trained_on(tmp_path) == moved
 
 
 def test_a_damaged_checkpoint_is_not_resumed(tmp_path, monkeypatch):

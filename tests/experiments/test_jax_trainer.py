@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("jax.numpy")
 
 from lrpg.cli import main  # noqa: E402
-from lrpg.experiments import jax_trainer  # noqa: E402
+from lrpg.experiments import jax_trainer, rundir  # noqa: E402
 from lrpg.experiments.config import resolve_run_config  # noqa: E402
 from lrpg.experiments.report import learning_curves  # noqa: E402
 from lrpg.experiments.rundir import DONE_MARKER, TRAINED_MARKER, RunDir  # noqa: E402
@@ -298,9 +298,15 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(
     assert behind["updates_done"] == resumed
     before = behind["train_seconds"]
     assert before > 0
+    here = rundir.machine_description()
+    assert checkpoint["trained_on"] == [{"from_step": 0, "machine": here}]
     assert [run.claim(c) for run, c in zip(killed, configs, strict=True)] == ["checkpoint"] * 2
+    other = {**here, "cpu": "another CPU"}  # the cell resumed on another machine type
+    monkeypatch.setattr(rundir, "machine_description", lambda: other)
     timings = train(killed)
     assert [t["resumed_at"] for t in timings] == [256 * resumed] * 2
+    pieces = [{"from_step": 0, "machine": here}, {"from_step": 256 * resumed, "machine": other}]
+    assert [t["trained_on"] for t in timings] == [pieces] * 2
     assert [t["checkpoints"] for t in timings] == [[256 * u for u in range(resumed + 1, 4)]] * 2
     # the total adds the killed process's time (from the checkpoint) to this one's
     for timing in timings:

@@ -54,7 +54,7 @@ import random
 import shutil
 import time
 from collections import deque
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -439,10 +439,14 @@ def _log_files(run_path: Path) -> list[str]:
 
 
 def write_checkpoint(
-    model: Any, run_path: str | os.PathLike[str], train_seconds: float | None = None
+    model: Any,
+    run_path: str | os.PathLike[str],
+    train_seconds: float | None = None,
+    trained_on: Sequence[Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write a checkpoint of ``model`` (at a rollout boundary) into ``<run>/checkpoint/``;
-    ``train_seconds``: the training wall time so far, None where unknown."""
+    ``train_seconds``: the training wall time so far, None where unknown; ``trained_on``: the
+    machines that trained it so far (:func:`trained_on_so_far`), None where unknown."""
     from lrpg.experiments.rundir import atomic_write_bytes, atomic_write_json
 
     run_path = Path(run_path)
@@ -501,6 +505,7 @@ def write_checkpoint(
             {env["classes"][-1] for env in env_snapshot["envs"] if env and env.get("replayed")}
         ),
         "train_seconds": None if train_seconds is None else float(train_seconds),
+        "trained_on": None if trained_on is None else [dict(piece) for piece in trained_on],
     }
     atomic_write_json(tmp / CHECKPOINT_STATE, state)
     files = [CHECKPOINT_MODEL, CHECKPOINT_ARRAYS, CHECKPOINT_ENVS, CHECKPOINT_STATE]
@@ -671,6 +676,44 @@ def checkpoint_train_seconds(checkpoint: str | os.PathLike[str]) -> float | None
     return None if seconds is None else float(seconds)
 
 
+def trained_on_so_far(
+    earlier: Sequence[Mapping[str, Any]] | None, from_step: int
+) -> list[dict[str, Any]]:
+    """The machines that trained a run, in pieces ``{"from_step": the first step it trained,
+    "machine": rundir.machine_description()}``: the ``earlier`` pieces (the processes before
+    this one: empty for a fresh run; None when it resumed from a checkpoint that predates the
+    record, so that steps 0 to ``from_step`` read ``"machine": None``, unknown), then this
+    process's from ``from_step``, unless it is the same machine as the last piece's.
+
+    Float results differ between CPUs (instruction sets), so a run resumed on another machine
+    type is reproducible only piece by piece: the ``TRAINED`` marker says which.
+    """
+    from lrpg.experiments.rundir import machine_description
+
+    here = machine_description()
+    if earlier is None:
+        pieces = [{"from_step": 0, "machine": None}] if from_step > 0 else []
+    else:
+        pieces = [dict(piece) for piece in earlier]
+    if pieces and pieces[-1]["machine"] == here:
+        return pieces
+    return [*pieces, {"from_step": int(from_step), "machine": here}]
+
+
+def checkpoint_trained_on(checkpoint: str | os.PathLike[str]) -> list[dict[str, Any]] | None:
+    """The machines a checkpoint (SB3's or JAX's) records as having trained the run up to it
+    (:func:`trained_on_so_far`); None for a checkpoint written before they were recorded.
+
+    :raises ValueError: when its ``state.json`` cannot be read.
+    """
+    path = Path(checkpoint) / CHECKPOINT_STATE
+    try:
+        pieces = json.loads(path.read_text()).get("trained_on")
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{str(path)!r}: unreadable checkpoint state ({error})") from None
+    return None if pieces is None else [dict(piece) for piece in pieces]
+
+
 def load_checkpoint(model: Any, checkpoint: str | os.PathLike[str], seed: int) -> int:
     """Restore a checkpoint into ``model`` (built from the run's config on its training env).
 
@@ -737,7 +780,8 @@ class Checkpointer:
     ``before_write`` is called first (the run lock's check: a process that lost the run's lock
     writes nothing). ``earlier_seconds`` is the training time of the processes before this one
     (0 for a fresh run, None where unknown); each checkpoint records it plus this process's
-    time since :meth:`install` (:meth:`train_seconds`).
+    time since :meth:`install` (:meth:`train_seconds`), and ``trained_on`` (the machines so
+    far, :func:`trained_on_so_far`; None where unknown).
     """
 
     def __init__(
@@ -748,8 +792,10 @@ class Checkpointer:
         fraction: float,
         before_write: Any = None,
         earlier_seconds: float | None = 0.0,
+        trained_on: Sequence[Mapping[str, Any]] | None = None,
     ) -> None:
         self.model = model
+        self.trained_on = trained_on
         self.run_path = Path(run_path)
         self.total = int(total_timesteps)
         self.every = max(1, round(fraction * total_timesteps)) if fraction > 0 else 0
@@ -782,7 +828,7 @@ class Checkpointer:
             if due is not None and due <= steps < self.total:
                 if self.before_write is not None:
                     self.before_write()
-                write_checkpoint(self.model, self.run_path, self.train_seconds())
+                write_checkpoint(self.model, self.run_path, self.train_seconds(), self.trained_on)
                 self.written.append(steps)
                 due = self.next_due()
 
@@ -797,8 +843,10 @@ __all__ = [
     "Checkpointer",
     "checkpoint_problems",
     "checkpoint_train_seconds",
+    "checkpoint_trained_on",
     "complete_checkpoints",
     "train_seconds_so_far",
+    "trained_on_so_far",
     "decode",
     "encode",
     "latest_checkpoint",

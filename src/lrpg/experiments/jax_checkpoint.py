@@ -31,7 +31,7 @@ from __future__ import annotations
 import io
 import itertools
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -67,9 +67,11 @@ def write_jax_checkpoint(
     cell_seeds: Sequence[int],
     num_timesteps: int,
     train_seconds: float | None = None,
+    trained_on: Sequence[Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write one agent's checkpoint into ``<run>/checkpoint/`` (key arrays already as data);
-    ``train_seconds``: the training wall time so far, None where unknown."""
+    ``train_seconds``: the training wall time so far, ``trained_on``: the machines so far
+    (:func:`lrpg.experiments.checkpoint.trained_on_so_far`), each None where unknown."""
     from lrpg.experiments.rundir import atomic_write_bytes, atomic_write_json
 
     run_path = Path(run_path)
@@ -84,6 +86,7 @@ def write_jax_checkpoint(
             "cell_seeds": [int(s) for s in cell_seeds],
             "num_timesteps": int(num_timesteps),
             "train_seconds": None if train_seconds is None else float(train_seconds),
+            "trained_on": None if trained_on is None else [dict(piece) for piece in trained_on],
         },
     )
     return commit_checkpoint(
@@ -158,10 +161,11 @@ def write_cell_checkpoints(
     history: list[Any],
     done: int,
     train_seconds: float | None = None,
+    trained_on: Sequence[Mapping[str, Any]] | None = None,
 ) -> None:
     """Each run's slice of the cell's state and of the metrics so far (``history``, one tree
-    per compiled call), after ``done`` updates and ``train_seconds`` of training (None where
-    unknown). The caller holds the runs' locks."""
+    per compiled call), after ``done`` updates and ``train_seconds`` of training on the
+    machines ``trained_on`` (each None where unknown). The caller holds the runs' locks."""
     import jax
 
     leaves = _host_leaves(state)
@@ -177,12 +181,14 @@ def write_cell_checkpoints(
             seeds,
             int(steps[index]),
             train_seconds,
+            trained_on,
         )
 
 
 def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[str, Any] | None:
     """The run's complete JAX checkpoint: ``updates_done``, ``cell_seeds``, ``train_seconds``
-    (None in a checkpoint written before it was recorded), ``state`` and ``metrics`` (lists of
+    and ``trained_on`` (each None in a checkpoint written before it was recorded), ``state``
+    and ``metrics`` (lists of
     arrays); None when it has none (or an SB3 checkpoint). ``previous``: the one before the
     latest instead (``checkpoint.prev/``, or ``checkpoint.old/`` after a swap was killed)."""
     index = 1 if previous else 0
@@ -196,6 +202,7 @@ def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[st
         "updates_done": int(info["updates_done"]),
         "cell_seeds": [int(s) for s in info["cell_seeds"]],
         "train_seconds": _seconds(info.get("train_seconds")),
+        "trained_on": info.get("trained_on"),
         "state": _leaves(folder / STATE_FILE),
         "metrics": _leaves(folder / METRICS_FILE),
     }

@@ -36,7 +36,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from lrpg.experiments.checkpoint import train_seconds_so_far
+from lrpg.experiments.checkpoint import train_seconds_so_far, trained_on_so_far
 from lrpg.experiments.jax_checkpoint import (
     restored_metrics,
     restored_state,
@@ -280,7 +280,8 @@ def train_cell(
         same summed over every process that trained the cell, read from its checkpoints; None
         when it resumed from a checkpoint that predates the record), ``compile_seconds``,
         ``train_cpu_seconds`` (this process, the whole cell), ``device`` (JAX's),
-        ``trainer``, ``resumed_at``, ``checkpoints``, ``cell_seeds``.
+        ``trainer``, ``resumed_at``, ``checkpoints``, ``cell_seeds``, ``trained_on`` (the
+        machines that trained it, in pieces: :func:`lrpg.experiments.checkpoint.trained_on_so_far`).
     """
     import jax
     import numpy as np
@@ -321,11 +322,14 @@ def train_cell(
         done = 0
         checkpoints = resume_point(runs, seeds)
         earlier_seconds: float | None = 0.0  # training time before this process (None: unknown)
+        earlier_machines: list[dict[str, Any]] | None = []  # likewise, the machines
         if checkpoints is not None:  # the same chunks from here on: the same updates
             state = restored_state(state, checkpoints)
             done = checkpoints[0]["updates_done"]
             history.append(restored_metrics(metrics_tree, checkpoints))
             earlier_seconds = checkpoints[0]["train_seconds"]
+            earlier_machines = checkpoints[0]["trained_on"]
+        trained_on = trained_on_so_far(earlier_machines, done * per_update)
         bar = _bar(n_updates * per_update, progress, f"jax x{len(seeds)}")
         bar.update(done * per_update)
         slowest: dict[tuple[int, bool], float] = {}  # per program: a warm-up chunk is quicker
@@ -346,7 +350,13 @@ def train_cell(
             slowest[program] = max(slowest.get(program, 0.0), elapsed)
             done += length
             write_cell_checkpoints(
-                runs, seeds, state, history, done, train_seconds_so_far(earlier_seconds, start)
+                runs,
+                seeds,
+                state,
+                history,
+                done,
+                train_seconds_so_far(earlier_seconds, start),
+                trained_on,
             )
             written.append(int(done * per_update))
             bar.update(length * per_update)
@@ -389,6 +399,7 @@ def train_cell(
                     "resumed_at": resumed_at,
                     "checkpoints": written,
                     "cell_seeds": seeds,
+                    "trained_on": trained_on,
                 }
             )
     finally:

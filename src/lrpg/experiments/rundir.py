@@ -287,7 +287,9 @@ class RunDir:
 
         The payload also records the machine (:func:`machine_description`): the same code, seeds
         and packages train other agents on another CPU (float results differ by instruction
-        set), so a result is only reproducible bit for bit on the machine type it names.
+        set), so a result is only reproducible bit for bit on the machine type it names. A run
+        resumed on another machine names each in its ``TRAINED`` marker's ``trained_on``
+        (:func:`lrpg.experiments.checkpoint.trained_on_so_far`); ``machine`` is the last one.
         """
         from lrpg.experiments.artifacts import file_digest
 

@@ -211,8 +211,9 @@ def train(
         every process that trained the run (None when it resumed from a checkpoint that
         predates the record), "train_cpu_seconds": this process's CPU time,
         "device": the torch device, "resumed_at": the step resumed from (0: from scratch),
-        "checkpoints": the steps checkpointed}`` (times of this process only; with one torch
-        thread the CPU time is what the run takes on an idle core).
+        "checkpoints": the steps checkpointed, "trained_on": the machines that trained it, in
+        pieces (:func:`lrpg.experiments.checkpoint.trained_on_so_far`)}`` (times of this process
+        only; with one torch thread the CPU time is what the run takes on an idle core).
     """
     if config.trainer == "jax":  # same files, written by the JAX loop
         from lrpg.experiments.jax_trainer import train_jax
@@ -225,9 +226,11 @@ def train(
         DEFAULT_CHECKPOINT_FRACTION,
         Checkpointer,
         checkpoint_train_seconds,
+        checkpoint_trained_on,
         latest_checkpoint,
         load_checkpoint,
         restore_logs,
+        trained_on_so_far,
     )
     from lrpg.experiments.curves import CurveEvaluator
     from lrpg.experiments.progress import STEPS_FILE, StepsReporter
@@ -248,13 +251,16 @@ def train(
         )
         resumed_at = 0
         earlier_seconds: float | None = 0.0  # training time before this process (None: unknown)
+        earlier_machines: list[dict[str, Any]] | None = []  # likewise, the machines
         if resume:
             checkpoint = latest_checkpoint(run.path)
             if checkpoint is None:
                 raise ValueError(f"run {str(run.path)!r} holds no complete checkpoint to resume")
             resumed_at = load_checkpoint(model, checkpoint, config.seed)
             earlier_seconds = checkpoint_train_seconds(checkpoint)
+            earlier_machines = checkpoint_trained_on(checkpoint)
             restore_logs(checkpoint, run.path, model)
+        trained_on = trained_on_so_far(earlier_machines, resumed_at)
         checkpointer = Checkpointer(
             model,
             run.path,
@@ -262,6 +268,7 @@ def train(
             config.hyperparams.get("checkpoint_fraction", DEFAULT_CHECKPOINT_FRACTION),
             before_write=run.check_lock,
             earlier_seconds=earlier_seconds,
+            trained_on=trained_on,
         )
         checkpointer.install()
         start, cpu_start = time.perf_counter(), time.process_time()
@@ -282,6 +289,7 @@ def train(
             "device": str(model.device),
             "resumed_at": resumed_at,
             "checkpoints": checkpointer.written,
+            "trained_on": trained_on,
         }
         from lrpg.experiments.artifacts import save_vecnormalize, write_training_state
 
