@@ -188,9 +188,9 @@ def write_cell_checkpoints(
 def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[str, Any] | None:
     """The run's complete JAX checkpoint: ``updates_done``, ``cell_seeds``, ``train_seconds``
     and ``trained_on`` (each None in a checkpoint written before it was recorded), ``state``
-    and ``metrics`` (lists of
-    arrays); None when it has none (or an SB3 checkpoint). ``previous``: the one before the
-    latest instead (``checkpoint.prev/``, or ``checkpoint.old/`` after a swap was killed)."""
+    and ``metrics`` (lists of arrays); None when it has none (or an SB3 checkpoint).
+    ``previous``: the one before the latest instead (``checkpoint.prev/``, or
+    ``checkpoint.old/`` after a swap was killed)."""
     index = 1 if previous else 0
     folder = next(itertools.islice(complete_checkpoints(run_path), index, None), None)
     if folder is None or not (folder / STATE_FILE).is_file():
