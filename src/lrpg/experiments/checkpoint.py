@@ -668,12 +668,17 @@ def checkpoint_train_seconds(checkpoint: str | os.PathLike[str]) -> float | None
 
     :raises ValueError: when its ``state.json`` cannot be read.
     """
+    seconds = _checkpoint_state(checkpoint).get("train_seconds")
+    return None if seconds is None else float(seconds)
+
+
+def _checkpoint_state(checkpoint: str | os.PathLike[str]) -> dict[str, Any]:
+    """A checkpoint's ``state.json``; :raises ValueError: when it cannot be read."""
     path = Path(checkpoint) / CHECKPOINT_STATE
     try:
-        seconds = json.loads(path.read_text()).get("train_seconds")
+        return json.loads(path.read_text())
     except (OSError, ValueError) as error:
         raise ValueError(f"{str(path)!r}: unreadable checkpoint state ({error})") from None
-    return None if seconds is None else float(seconds)
 
 
 def trained_on_so_far(
@@ -706,11 +711,7 @@ def checkpoint_trained_on(checkpoint: str | os.PathLike[str]) -> list[dict[str, 
 
     :raises ValueError: when its ``state.json`` cannot be read.
     """
-    path = Path(checkpoint) / CHECKPOINT_STATE
-    try:
-        pieces = json.loads(path.read_text()).get("trained_on")
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{str(path)!r}: unreadable checkpoint state ({error})") from None
+    pieces = _checkpoint_state(checkpoint).get("trained_on")
     return None if pieces is None else [dict(piece) for piece in pieces]
 
 
