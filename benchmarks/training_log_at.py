@@ -9,15 +9,24 @@ SA-PPO's term turned on" in results/README.md::
 Each value is the one logged at the last row whose ``time/total_timesteps`` is at or before the
 step (NaN when no row is, or the column is empty there, as ``rollout/ep_rew_mean`` is before
 an episode ends). SB3 logs one row per rollout, so a step between rows reads the earlier row.
+
+``--in-training`` reads the runs of a JAX cell still in training instead (no ``DONE`` yet):
+the log so far that each run's committed ``checkpoint/`` holds
+(:func:`lrpg.experiments.jax_trainer.checkpoint_progress_csv`, the rows the finished run's
+``progress.csv`` will start with); a step past the checkpoint reads its last row, so give steps
+up to the checkpoint's (``state.json``'s ``num_timesteps``).
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 
 import pandas as pd
 
+from lrpg.experiments.jax_trainer import checkpoint_progress_csv
 from lrpg.experiments.report.loading import find_runs
+from lrpg.experiments.rundir import runs_under
 
 STEP_COLUMN = "time/total_timesteps"
 
@@ -43,18 +52,34 @@ def main() -> int:
     parser.add_argument("--method", required=True, help="the runs' method, e.g. sa_ppo_k1")
     parser.add_argument("--steps", type=int, nargs="+", required=True)
     parser.add_argument("--columns", nargs="+", default=["rollout/ep_rew_mean"])
+    parser.add_argument(
+        "--in-training",
+        action="store_true",
+        help="read unfinished JAX runs' checkpoints instead of finished runs' progress.csv",
+    )
     args = parser.parse_args()
     rows = []
-    for run in find_runs(args.sweeps):
+    if args.in_training:  # "partial" is any other non-empty folder too, such as report/
+        runs = [run for run in runs_under(args.sweeps, ("partial",)) if run.config_path.exists()]
+    else:
+        runs = find_runs(args.sweeps)
+    for run in runs:
         config = run.read_config()
         if config["method"] != args.method:
             continue
-        log = pd.read_csv(run.file("progress.csv"))
+        if args.in_training:
+            text = checkpoint_progress_csv(run)
+            if text is None:
+                continue
+            log = pd.read_csv(io.StringIO(text))
+        else:
+            log = pd.read_csv(run.file("progress.csv"))
         for column in args.columns:
             values = values_at(log, args.steps, column)
             rows.append([config["env_id"], config["seed"], column, *values])
     if not rows:
-        raise SystemExit(f"no complete run of method {args.method!r} under {args.sweeps}")
+        which = "JAX run in training" if args.in_training else "complete run"
+        raise SystemExit(f"no {which} of method {args.method!r} under {args.sweeps}")
     table = pd.DataFrame(rows, columns=["env_id", "seed", "column", *args.steps])
     print(table.sort_values(["env_id", "column", "seed"]).round(4).to_string(index=False))
     return 0

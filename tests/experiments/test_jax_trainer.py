@@ -126,6 +126,12 @@ def test_sweep_trains_each_cell_once_and_resumes_per_cell(tmp_path, monkeypatch,
     assert any(p.name.startswith(f"{ENV}__ppo__s1") for p in (sweep / "_aborted").iterdir())
 
 
+def test_a_run_without_a_jax_checkpoint_has_no_log_so_far(tmp_path):
+    run = RunDir(tmp_path / "run")
+    run.claim(resolve_run_config("ppo", ENV, 0, "quick", ["trainer=jax"]))
+    assert jax_trainer.checkpoint_progress_csv(run) is None
+
+
 @pytest.mark.slow
 def test_a_two_seed_cell_trains_in_one_program_into_two_run_dirs(tmp_path, capsys):
     sweep = tmp_path / "sweep"
@@ -300,6 +306,10 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(
     assert before > 0
     here = rundir.machine_description()
     assert checkpoint["trained_on"] == [{"from_step": 0, "machine": here}]
+    # the log so far, read from the checkpoints: the uninterrupted cell's first rows
+    whole_logs = [run.file("progress.csv").read_text().splitlines(keepends=True) for run in whole]
+    for run, log, updates in zip(killed, whole_logs, (2, resumed), strict=True):
+        assert jax_trainer.checkpoint_progress_csv(run) == "".join(log[: 1 + updates])
     assert [run.claim(c) for run, c in zip(killed, configs, strict=True)] == ["checkpoint"] * 2
     other = {**here, "cpu": "another CPU"}  # the cell resumed on another machine type
     monkeypatch.setattr(rundir, "machine_description", lambda: other)
@@ -366,6 +376,8 @@ def test_an_sappo_cell_skips_the_attack_in_its_warm_up_and_trains_the_same_agent
     whole = train(tmp_path / "whole", chunk=3)
     for a, b in zip(chunked, whole, strict=True):
         assert a.file("progress.csv").read_text() == b.file("progress.csv").read_text()
+        # train_cell leaves the last checkpoint (the sweep removes it): the same log, SA columns
+        assert jax_trainer.checkpoint_progress_csv(a) == a.file("progress.csv").read_text()
         weights_a, weights_b = jax_trainer_weights(a), jax_trainer_weights(b)
         for name in weights_a:
             assert (weights_a[name] == weights_b[name]).all(), name

@@ -38,6 +38,7 @@ from typing import Any
 
 from lrpg.experiments.checkpoint import train_seconds_so_far, trained_on_so_far
 from lrpg.experiments.jax_checkpoint import (
+    read_jax_checkpoint,
     restored_metrics,
     restored_state,
     resume_point,
@@ -224,7 +225,7 @@ def _cell_key(config: RunConfig) -> str:
     return json.dumps({k: v for k, v in config.as_dict().items() if k != "seed"}, sort_keys=True)
 
 
-def _progress_csv(metrics: Any, index: int, robust: bool, sa_kappa: float | None = None) -> str:
+def progress_csv(metrics: Any, index: int, robust: bool, sa_kappa: float | None = None) -> str:
     """SB3's ``progress.csv`` of seed ``index``: one row per rollout (empty ``ep_rew_mean``
     before an episode ended, as SB3's logger leaves it). LRPG adds ``train/robust_loss``,
     ``train/lambda`` and ``train/k1_hat``; SA-PPO (``sa_kappa``) ``train/sa_kl`` and
@@ -259,6 +260,41 @@ def _progress_csv(metrics: Any, index: int, robust: bool, sa_kappa: float | None
     for row in zip(*(np.asarray(v).tolist() for v in columns.values()), strict=True):
         writer.writerow(_cell_text(v) for v in row)
     return buffer.getvalue()
+
+
+def checkpoint_progress_csv(run: RunDir) -> str | None:
+    """The ``progress.csv`` an unfinished JAX run's checkpoint holds so far: the rows of every
+    update up to its ``updates_done``, as :func:`train_cell` will write them when the cell ends
+    (the metrics are the same arrays). For reading the learning curve of a cell still in
+    training (``benchmarks/training_log_at.py --in-training``); None when the run has no JAX
+    checkpoint (an SB3 run, a finished one, or one that has not reached its first).
+
+    :raises ValueError: when the run's config is not one the JAX trainer trains, or the
+        checkpoint's metrics do not fit this version's per-update metrics.
+    """
+    import jax
+
+    from lrpg.jax.losses import LossInfo
+    from lrpg.jax.onpolicy import Metrics
+
+    checkpoint = read_jax_checkpoint(run.path)
+    if checkpoint is None:
+        return None
+    train_config = check_jax_config(RunConfig.from_dict(run.read_config()))
+    blank = Metrics(*[0] * len(Metrics._fields))
+    tree = jax.tree.structure(blank._replace(loss=LossInfo(*[0] * len(LossInfo._fields))))
+    if tree.num_leaves != len(checkpoint["metrics"]):
+        raise ValueError(
+            f"{run.path}: the checkpoint holds {len(checkpoint['metrics'])} metrics per update, "
+            f"this version logs {tree.num_leaves}"
+        )
+    metrics = restored_metrics(tree, [checkpoint])
+    return progress_csv(
+        metrics,
+        0,
+        robust=train_config.robust is not None,
+        sa_kappa=None if train_config.sa is None else train_config.sa.kappa,
+    )
 
 
 def _cell_text(value: Any) -> str:
@@ -381,7 +417,7 @@ def train_cell(
             write_training_state(model, run_dir.training_state_path)
             atomic_write_text(
                 run_dir.file(PROGRESS_FILE),
-                _progress_csv(
+                progress_csv(
                     metrics,
                     index,
                     robust=train_config.robust is not None,
