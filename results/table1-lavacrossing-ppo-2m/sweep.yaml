@@ -6,6 +6,7 @@ methods:
 - lr_ppo_kg
 - sa_ppo_k0.1
 - sa_ppo_k1
+- sa_ppo_k2
 overrides:
 - trainer=jax
 preset: converged
