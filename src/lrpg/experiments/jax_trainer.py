@@ -225,13 +225,16 @@ def _cell_key(config: RunConfig) -> str:
     return json.dumps({k: v for k, v in config.as_dict().items() if k != "seed"}, sort_keys=True)
 
 
-def progress_csv(metrics: Any, index: int, robust: bool, sa_kappa: float | None = None) -> str:
+def progress_csv(metrics: Any, index: int, train_config: Any) -> str:
     """SB3's ``progress.csv`` of seed ``index``: one row per rollout (empty ``ep_rew_mean``
-    before an episode ended, as SB3's logger leaves it). LRPG adds ``train/robust_loss``,
-    ``train/lambda`` and ``train/k1_hat``; SA-PPO (``sa_kappa``) ``train/sa_kl`` and
-    ``train/sa_eps`` (empty while the regulariser is off, as SAPPO logs them) and
-    ``train/sa_weight`` (kappa, 0 while off)."""
+    before an episode ended, as SB3's logger leaves it). LRPG (``train_config.robust``) adds
+    ``train/robust_loss``, ``train/lambda`` and ``train/k1_hat``; SA-PPO (``train_config.sa``)
+    ``train/sa_kl`` and ``train/sa_eps`` (empty while the regulariser is off, as SAPPO logs
+    them) and ``train/sa_weight`` (kappa, 0 while off)."""
     import numpy as np
+
+    robust = train_config.robust is not None
+    sa_kappa = None if train_config.sa is None else train_config.sa.kappa
 
     loss = metrics.loss
     columns: dict[str, Any] = {
@@ -288,13 +291,7 @@ def checkpoint_progress_csv(run: RunDir) -> str | None:
             f"{run.path}: the checkpoint holds {len(checkpoint['metrics'])} metrics per update, "
             f"this version logs {tree.num_leaves}"
         )
-    metrics = restored_metrics(tree, [checkpoint])
-    return progress_csv(
-        metrics,
-        0,
-        robust=train_config.robust is not None,
-        sa_kappa=None if train_config.sa is None else train_config.sa.kappa,
-    )
+    return progress_csv(restored_metrics(tree, [checkpoint]), 0, train_config)
 
 
 def _cell_text(value: Any) -> str:
@@ -417,12 +414,7 @@ def train_cell(
             write_training_state(model, run_dir.training_state_path)
             atomic_write_text(
                 run_dir.file(PROGRESS_FILE),
-                progress_csv(
-                    metrics,
-                    index,
-                    robust=train_config.robust is not None,
-                    sa_kappa=None if train_config.sa is None else train_config.sa.kappa,
-                ),
+                progress_csv(metrics, index, train_config),
             )
             timings.append(
                 {
