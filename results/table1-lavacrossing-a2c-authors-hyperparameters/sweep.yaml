@@ -2,6 +2,7 @@ envs:
 - MiniGrid-LavaCrossingS9N1-v0
 methods:
 - a2c
+- lr_a2c_ku
 overrides:
 - a2c:n_timesteps=8000000
 - a2c:n_envs=8
