@@ -3,6 +3,7 @@ envs:
 methods:
 - a2c
 - lr_a2c_ku
+- lr_a2c_kg
 overrides:
 - a2c:n_timesteps=8000000
 - a2c:n_envs=8
