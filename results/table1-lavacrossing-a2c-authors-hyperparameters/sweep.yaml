@@ -4,6 +4,7 @@ methods:
 - a2c
 - lr_a2c_ku
 - lr_a2c_kg
+- lr_a2c_kd
 overrides:
 - a2c:n_timesteps=8000000
 - a2c:n_envs=8
