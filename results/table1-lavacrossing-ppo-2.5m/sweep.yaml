@@ -2,6 +2,7 @@ envs:
 - MiniGrid-LavaCrossingS9N1-v0
 methods:
 - ppo
+- lr_ppo_ku
 overrides:
 - ppo:n_timesteps=2500000
 - protocol.conditions=[clean]
