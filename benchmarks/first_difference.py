@@ -4,7 +4,8 @@ first differs at update 652" in results/README.md::
 
     .venv/bin/python benchmarks/first_difference.py \\
         --first results/table1-lavacrossing-a2c-authors-hyperparameters lr_a2c_kg \\
-        --second results/table1-lavacrossing-a2c-authors-hyperparameters lr_a2c_ku
+        --second results/table1-lavacrossing-a2c-authors-hyperparameters lr_a2c_ku \\
+        --ignore train/robust_loss
 
 Each side is a sweep (or run) directory and a method; runs are paired by environment and seed.
 A finished run's log is its ``progress.csv``; a JAX run still in training is read from its
@@ -13,8 +14,9 @@ cell in training can be compared with a finished one over the updates it has don
 
 Rows are compared as the text the log holds, which for the JAX trainer's logs is every float's
 ``repr`` (so "equal" means equal to the bit), over the columns both logs have, less SB3's
-wall-clock columns and any ``--ignore`` names (an LR cell logs its robustness loss in
-warm-up too, where it is not trained on and differs between K_T^u and K_T^g). For each pair the table gives the rows compared (the shorter log's), how
+wall-clock columns and any ``--ignore`` names (an LR cell logs its robustness loss in the
+warm-up too, where it is not trained on and differs between K_T^u and K_T^g: hence the
+``--ignore`` above). For each pair the table gives the rows compared (the shorter log's), how
 many leading rows are equal, and at the first differing row its ``time/iterations``, its step
 and, for up to ``--show`` differing columns, both values.
 """
@@ -24,7 +26,6 @@ from __future__ import annotations
 import argparse
 import io
 from collections.abc import Sequence
-from pathlib import Path
 
 import pandas as pd
 
@@ -148,9 +149,6 @@ def main() -> int:
     )
     parser.add_argument("--show", type=int, default=2, help="differing columns to print per pair")
     args = parser.parse_args()
-    for sweep, _ in (args.first, args.second):
-        if not Path(sweep).is_dir():
-            raise SystemExit(f"{sweep!r} is not a directory")
     table = compare(
         logs_by_seed(*args.first), logs_by_seed(*args.second), args.show, frozenset(args.ignore)
     )
