@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 import pandas as pd
 
-from lrpg.experiments.jax_trainer import checkpoint_progress_csv
+from lrpg.experiments.jax_trainer import training_log_csv
 from lrpg.experiments.rundir import RunDir, runs_under
 
 STEP_COLUMN = "time/total_timesteps"
@@ -57,14 +57,11 @@ def first_differing_row(
 
 
 def read_log(run: RunDir) -> pd.DataFrame | None:
-    """The run's training log as text cells: ``progress.csv`` once trained, else what its JAX
-    checkpoint holds; None when it has neither yet."""
-    if run.state in ("trained", "done"):
-        text = run.file("progress.csv").read_text()
-    else:
-        text = checkpoint_progress_csv(run)
-        if text is None:
-            return None
+    """The run's training log as text cells (:func:`training_log_csv`: ``progress.csv`` once
+    trained, else what its JAX checkpoint holds); None when it has neither yet."""
+    text = training_log_csv(run)
+    if text is None:
+        return None
     return pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
 
 

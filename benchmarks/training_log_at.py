@@ -24,8 +24,7 @@ import io
 
 import pandas as pd
 
-from lrpg.experiments.jax_trainer import checkpoint_progress_csv
-from lrpg.experiments.report.loading import find_runs
+from lrpg.experiments.jax_trainer import training_log_csv
 from lrpg.experiments.rundir import runs_under
 
 STEP_COLUMN = "time/total_timesteps"
@@ -59,21 +58,18 @@ def main() -> int:
     )
     args = parser.parse_args()
     rows = []
-    if args.in_training:  # "partial" is any other non-empty folder too, such as report/
-        runs = [run for run in runs_under(args.sweeps, ("partial",)) if run.config_path.exists()]
-    else:
-        runs = find_runs(args.sweeps)
-    for run in runs:
+    # "partial" is any other non-empty folder too, such as report/: keep those with a config
+    states = ("partial",) if args.in_training else ("done",)
+    for run in runs_under(args.sweeps, states):
+        if not run.config_path.exists():
+            continue
         config = run.read_config()
         if config["method"] != args.method:
             continue
-        if args.in_training:
-            text = checkpoint_progress_csv(run)
-            if text is None:
-                continue
-            log = pd.read_csv(io.StringIO(text))
-        else:
-            log = pd.read_csv(run.file("progress.csv"))
+        text = training_log_csv(run)
+        if text is None:
+            continue
+        log = pd.read_csv(io.StringIO(text))
         for column in args.columns:
             values = values_at(log, args.steps, column)
             rows.append([config["env_id"], config["seed"], column, *values])

@@ -130,6 +130,17 @@ def test_a_run_without_a_jax_checkpoint_has_no_log_so_far(tmp_path):
     run = RunDir(tmp_path / "run")
     run.claim(resolve_run_config("ppo", ENV, 0, "quick", ["trainer=jax"]))
     assert jax_trainer.checkpoint_progress_csv(run) is None
+    assert jax_trainer.training_log_csv(run) is None
+
+
+def test_a_trained_run_s_log_is_its_progress_csv_whatever_its_trainer(tmp_path):
+    run = RunDir(tmp_path / "run")
+    run.claim(resolve_run_config("ppo", ENV, 0, "quick"))  # an SB3 run: no JAX checkpoint
+    log = "time/total_timesteps,rollout/ep_rew_mean\n256,0.5\n"
+    run.file("progress.csv").write_text(log)
+    run.file(TRAINED_MARKER).write_text("{}")
+    assert run.state == "trained"
+    assert jax_trainer.training_log_csv(run) == log
 
 
 @pytest.mark.slow
@@ -310,6 +321,7 @@ def test_a_killed_cell_resumes_from_its_checkpoints_exactly(
     whole_logs = [run.file("progress.csv").read_text().splitlines(keepends=True) for run in whole]
     for run, log, updates in zip(killed, whole_logs, (2, resumed), strict=True):
         assert jax_trainer.checkpoint_progress_csv(run) == "".join(log[: 1 + updates])
+        assert jax_trainer.training_log_csv(run) == "".join(log[: 1 + updates])
     assert [run.claim(c) for run, c in zip(killed, configs, strict=True)] == ["checkpoint"] * 2
     other = {**here, "cpu": "another CPU"}  # the cell resumed on another machine type
     monkeypatch.setattr(rundir, "machine_description", lambda: other)

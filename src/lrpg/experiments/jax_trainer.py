@@ -294,6 +294,20 @@ def checkpoint_progress_csv(run: RunDir) -> str | None:
     return progress_csv(restored_metrics(tree, [checkpoint]), 0, train_config)
 
 
+def training_log_csv(run: RunDir) -> str | None:
+    """A run's training log as ``progress.csv`` text, finished or in training: the file once
+    the run is trained (``TRAINED`` or ``DONE``; any trainer), else the rows its JAX checkpoint
+    holds so far (:func:`checkpoint_progress_csv`); None when it has neither yet. For the
+    benchmark scripts that read learning curves of cells still in training
+    (``benchmarks/training_log_at.py``, ``benchmarks/first_difference.py``).
+
+    :raises ValueError: as :func:`checkpoint_progress_csv` does, for a run in training.
+    """
+    if run.state in ("trained", "done"):
+        return run.file(PROGRESS_FILE).read_text()
+    return checkpoint_progress_csv(run)
+
+
 def _cell_text(value: Any) -> str:
     """A CSV cell: floats exactly (``repr``), NaN as an empty cell (SB3's missing value)."""
     if isinstance(value, float):
