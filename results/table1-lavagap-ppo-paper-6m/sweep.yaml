@@ -2,6 +2,7 @@ envs:
 - MiniGrid-LavaGapS6-v0
 methods:
 - ppo
+- lr_ppo_ku
 overrides:
 - trainer=jax
 preset: paper
