@@ -351,6 +351,37 @@ def jax_trainer_weights(run: RunDir) -> dict:
     return {k: v.detach().numpy() for k, v in model.policy.state_dict().items()}
 
 
+def test_a_cell_s_checkpoint_gives_its_agents_as_sb3_models(tmp_path):
+    """``train_cell`` leaves each run's last checkpoint: the models read from it are the ones
+    ``model.zip`` holds, weight for weight, whatever order the runs are passed in; runs that
+    are not one cell's are refused."""
+    from lrpg.experiments.runner import run_name
+
+    configs = [resolve_run_config("lr_ppo_ku", ENV, seed, "quick", TINY) for seed in (0, 1)]
+    runs = [RunDir(tmp_path / run_name("lr_ppo_ku", ENV, c.seed)) for c in configs]
+    for run, config in zip(runs, configs, strict=True):
+        run.path.mkdir(parents=True)
+        run.claim(config)
+    jax_trainer.train_cell(configs, runs)
+    models = jax_trainer.checkpoint_models(runs[::-1])[::-1]
+    for run, model in zip(runs, models, strict=True):
+        saved = jax_trainer_weights(run)
+        read = {k: v.detach().numpy() for k, v in model.policy.state_dict().items()}
+        assert saved.keys() == read.keys()
+        for name in saved:
+            assert (saved[name] == read[name]).all(), name
+        assert model.num_timesteps == 512
+        state = json.loads(run.training_state_path.read_text())
+        assert state["lexicographic_state"] == model.lexicographic_state.state_dict()
+    with pytest.raises(ValueError, match="no JAX checkpoint of a cell"):
+        jax_trainer.checkpoint_models(runs[:1])
+    other = RunDir(tmp_path / "other")
+    other.path.mkdir()
+    other.claim(resolve_run_config("ppo", ENV, 0, "quick", TINY))
+    with pytest.raises(ValueError, match="differ only in their seed"):
+        jax_trainer.checkpoint_models([runs[0], other])
+
+
 @pytest.mark.slow
 def test_an_sappo_cell_skips_the_attack_in_its_warm_up_and_trains_the_same_agents(
     tmp_path, monkeypatch

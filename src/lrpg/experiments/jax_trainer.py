@@ -335,7 +335,6 @@ def train_cell(
 
     from lrpg.experiments.artifacts import write_training_state
     from lrpg.experiments.train import build_model, make_train_env
-    from lrpg.jax.export import to_sb3
     from lrpg.jax.onpolicy import OnPolicy, chunk_plan, run_updates
 
     if not configs or len(configs) != len(runs):
@@ -417,12 +416,7 @@ def train_cell(
         state = jax.device_get(state)
         timings = []
         for index, (config, run_dir) in enumerate(zip(configs, runs, strict=True)):
-            agent = jax.tree.map(lambda x, i=index: x[i], state)
-            model = build_model(config, env, device="cpu")
-            lex = agent.lex if hasattr(model, "lexicographic_state") else None
-            to_sb3(trainer.net, agent.params, model, lexicographic=lex)
-            model.num_timesteps = int(agent.num_timesteps)
-            model._n_updates = n_updates * train_config.epochs
+            model = _exported_model(config, env, trainer, state, index, n_updates)
             run_dir.check_lock()
             atomic_save(run_dir.model_path, lambda path, m=model: m.save(path))
             write_training_state(model, run_dir.training_state_path)
@@ -447,6 +441,71 @@ def train_cell(
     finally:
         env.close()
     return timings
+
+
+def _exported_model(
+    config: RunConfig, env: Any, trainer: Any, state: Any, index: int, n_updates: int
+) -> Any:
+    """Agent ``index`` of a cell's training ``state`` (a leading seed axis) after ``n_updates``
+    rollouts, exported into the SB3 model ``config`` builds (:func:`lrpg.jax.export.to_sb3`)."""
+    import jax
+
+    from lrpg.experiments.train import build_model
+    from lrpg.jax.export import to_sb3
+
+    agent = jax.tree.map(lambda x: x[index], jax.device_get(state))
+    model = build_model(config, env, device="cpu")
+    lex = agent.lex if hasattr(model, "lexicographic_state") else None
+    to_sb3(trainer.net, agent.params, model, lexicographic=lex)
+    model.num_timesteps = int(agent.num_timesteps)
+    model._n_updates = n_updates * trainer.config.epochs
+    return model
+
+
+def checkpoint_models(runs: Sequence[RunDir]) -> list[Any]:
+    """The agents of a JAX cell as they stand at the runs' latest checkpoint, as the SB3 models
+    their configs build (what ``model.zip`` would hold had the cell stopped there), in the
+    order of ``runs``. For scoring a cell part way through its training under the evaluation
+    protocol (``benchmarks/robustness_over_training.py``, which reads the checkpoints a long
+    run committed along the way); a cell's last checkpoint gives its trained models.
+
+    :raises ValueError: when the runs are not one cell, the config is not one the JAX trainer
+        trains, or they hold no checkpoints of this cell at one common update.
+    """
+    from lrpg.experiments.train import make_train_env
+    from lrpg.jax.onpolicy import OnPolicy
+
+    if not runs:
+        raise ValueError("checkpoint_models needs at least one run")
+    configs = [RunConfig.from_dict(run.read_config()) for run in runs]
+    if len({_cell_key(c) for c in configs}) != 1:
+        raise ValueError("checkpoint_models: the runs' configs may differ only in their seed")
+    seeds = [c.seed for c in configs]
+    latest = read_jax_checkpoint(runs[0].path)
+    if latest is None or sorted(latest["cell_seeds"]) != sorted(seeds):
+        raise ValueError(
+            f"checkpoint_models: {str(runs[0].path)!r} holds no JAX checkpoint of a cell of "
+            f"the seeds {seeds}"
+        )
+    cell_seeds = latest["cell_seeds"]  # the cell's order, which its checkpoints were cut in
+    order = [seeds.index(seed) for seed in cell_seeds]
+    checkpoints = resume_point([runs[i] for i in order], cell_seeds)
+    if checkpoints is None:
+        raise ValueError(
+            "checkpoint_models: the runs hold no checkpoints of one cell at a common update"
+        )
+    env = make_train_env(configs[0], None)
+    try:
+        trainer = OnPolicy(check_jax_config(configs[0]))
+        state = restored_state(trainer.init_seeds(cell_seeds), checkpoints)
+        done = checkpoints[0]["updates_done"]
+        models = {
+            seed: _exported_model(configs[i], env, trainer, state, position, done)
+            for position, (seed, i) in enumerate(zip(cell_seeds, order, strict=True))
+        }
+    finally:
+        env.close()
+    return [models[seed] for seed in seeds]
 
 
 def _bar(total: int, progress: bool, desc: str) -> Any:
