@@ -5,7 +5,7 @@ cell's robustness changed in results/README.md::
     .venv/bin/python benchmarks/robustness_over_training.py \\
         results/table1-lavagap-ppo-paper-6m --method ppo \\
         --commits 4561a5a edde194 d116bd2 2c1d555 0ba817e 17a233e 760d0ba \\
-        --out results/table1-lavagap-ppo-paper-6m-over-training
+        --out results/table1-lavagap-ppo-paper-6m-over-training/ppo
 
 For each commit the method's runs of the folder are taken from git (``git archive``: their
 ``config.yaml``, ``checkpoint/`` and, once finished, ``evaluation.json``) into a scratch
