@@ -373,13 +373,15 @@ def test_a_cell_s_checkpoint_gives_its_agents_as_sb3_models(tmp_path):
         assert model.num_timesteps == 512
         state = json.loads(run.training_state_path.read_text())
         assert state["lexicographic_state"] == model.lexicographic_state.state_dict()
-    with pytest.raises(ValueError, match="no JAX checkpoint of a cell"):
+    with pytest.raises(ValueError, match=r"seeds \[0\] are not their cell's, \[0, 1\]"):
         jax_trainer.checkpoint_models(runs[:1])
     other = RunDir(tmp_path / "other")
     other.path.mkdir()
     other.claim(resolve_run_config("ppo", ENV, 0, "quick", TINY))
     with pytest.raises(ValueError, match="differ only in their seed"):
         jax_trainer.checkpoint_models([runs[0], other])
+    with pytest.raises(ValueError, match="holds no JAX checkpoint"):
+        jax_trainer.checkpoint_models([other])
 
 
 @pytest.mark.slow

@@ -446,14 +446,15 @@ def train_cell(
 def _exported_model(
     config: RunConfig, env: Any, trainer: Any, state: Any, index: int, n_updates: int
 ) -> Any:
-    """Agent ``index`` of a cell's training ``state`` (a leading seed axis) after ``n_updates``
-    rollouts, exported into the SB3 model ``config`` builds (:func:`lrpg.jax.export.to_sb3`)."""
+    """Agent ``index`` of a cell's training ``state`` (on the host, a leading seed axis) after
+    ``n_updates`` rollouts, exported into the SB3 model ``config`` builds
+    (:func:`lrpg.jax.export.to_sb3`)."""
     import jax
 
     from lrpg.experiments.train import build_model
     from lrpg.jax.export import to_sb3
 
-    agent = jax.tree.map(lambda x: x[index], jax.device_get(state))
+    agent = jax.tree.map(lambda x: x[index], state)
     model = build_model(config, env, device="cpu")
     lex = agent.lex if hasattr(model, "lexicographic_state") else None
     to_sb3(trainer.net, agent.params, model, lexicographic=lex)
@@ -482,10 +483,12 @@ def checkpoint_models(runs: Sequence[RunDir]) -> list[Any]:
         raise ValueError("checkpoint_models: the runs' configs may differ only in their seed")
     seeds = [c.seed for c in configs]
     latest = read_jax_checkpoint(runs[0].path)
-    if latest is None or sorted(latest["cell_seeds"]) != sorted(seeds):
+    if latest is None:
+        raise ValueError(f"checkpoint_models: {str(runs[0].path)!r} holds no JAX checkpoint")
+    if sorted(latest["cell_seeds"]) != sorted(seeds):
         raise ValueError(
-            f"checkpoint_models: {str(runs[0].path)!r} holds no JAX checkpoint of a cell of "
-            f"the seeds {seeds}"
+            f"checkpoint_models: the runs' seeds {seeds} are not their cell's, "
+            f"{latest['cell_seeds']} (pass every run of the cell)"
         )
     cell_seeds = latest["cell_seeds"]  # the cell's order, which its checkpoints were cut in
     order = [seeds.index(seed) for seed in cell_seeds]
@@ -494,10 +497,12 @@ def checkpoint_models(runs: Sequence[RunDir]) -> list[Any]:
         raise ValueError(
             "checkpoint_models: the runs hold no checkpoints of one cell at a common update"
         )
+    import jax
+
     env = make_train_env(configs[0], None)
     try:
         trainer = OnPolicy(check_jax_config(configs[0]))
-        state = restored_state(trainer.init_seeds(cell_seeds), checkpoints)
+        state = jax.device_get(restored_state(trainer.init_seeds(cell_seeds), checkpoints))
         done = checkpoints[0]["updates_done"]
         models = {
             seed: _exported_model(configs[i], env, trainer, state, position, done)
