@@ -347,7 +347,11 @@ def jax_trainer_weights(run: RunDir) -> dict:
     """The policy weights of a run's model.zip (read without unpickling)."""
     from lrpg.experiments.train import load_model
 
-    model = load_model(run.read_config(), run)
+    return policy_weights(load_model(run.read_config(), run))
+
+
+def policy_weights(model) -> dict:  # noqa: ANN001
+    """A model's policy weights as arrays, by parameter name."""
     return {k: v.detach().numpy() for k, v in model.policy.state_dict().items()}
 
 
@@ -366,7 +370,7 @@ def test_a_cell_s_checkpoint_gives_its_agents_as_sb3_models(tmp_path):
     models = jax_trainer.checkpoint_models(runs[::-1])[::-1]
     for run, model in zip(runs, models, strict=True):
         saved = jax_trainer_weights(run)
-        read = {k: v.detach().numpy() for k, v in model.policy.state_dict().items()}
+        read = policy_weights(model)
         assert saved.keys() == read.keys()
         for name in saved:
             assert (saved[name] == read[name]).all(), name
