@@ -1,0 +1,118 @@
+"""Methods side by side along training: one panel per condition, per method the median of its
+agents' scores with its 95% bootstrap interval, from the ``summary.csv`` files that
+``benchmarks/robustness_over_training.py`` wrote (one folder per method)::
+
+    .venv/bin/python benchmarks/plot_over_training.py \\
+        results/table1-lavagap-ppo-paper-6m-over-training/ppo \\
+        results/table1-lavagap-ppo-paper-6m-over-training/lr_ppo_ku \\
+        --out results/table1-lavagap-ppo-paper-6m-over-training \\
+        --mark 2000896 "robustness term starts"
+
+Writes ``<out>/over_training.png``. A method is named by its folder (``ppo``, ``lr_ppo_ku``)
+and shown by the paper's name for it. Nothing is scored here: the plot is of committed data.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from lrpg.experiments.curves import method_label
+from lrpg.experiments.paper import condition_label
+from lrpg.experiments.report.plots import save_figure
+
+COLUMNS = ("num_timesteps", "condition", "median", "median_low", "median_high")
+
+
+def read_summaries(folders: list[Path]) -> dict[str, pd.DataFrame]:
+    """Each folder's ``summary.csv``, keyed by the folder's name (the method).
+
+    :raises ValueError: when a folder has no ``summary.csv``, lacks one of its columns, or two
+        folders share a name.
+    """
+    summaries: dict[str, pd.DataFrame] = {}
+    for folder in folders:
+        path = folder / "summary.csv"
+        if not path.exists():
+            raise ValueError(f"{folder} holds no summary.csv (run robustness_over_training.py)")
+        summary = pd.read_csv(path)
+        missing = [c for c in COLUMNS if c not in summary.columns]
+        if missing:
+            raise ValueError(f"{path} lacks the columns {missing}")
+        if folder.name in summaries:
+            raise ValueError(f"two folders are named {folder.name!r}: one per method")
+        summaries[folder.name] = summary
+    return summaries
+
+
+def plot(
+    summaries: dict[str, pd.DataFrame],
+    title: str,
+    out: Path,
+    marks: Sequence[tuple[int, str]] = (),
+) -> Path:
+    """A grid of panels, one per condition (in the first summary's order), a line per method;
+    each of ``marks`` (step, label) a dashed vertical line in every panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conditions = list(dict.fromkeys(next(iter(summaries.values()))["condition"]))
+    cols = 3
+    rows = -(-len(conditions) // cols)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4 * cols, 3 * rows), sharex=True, sharey=True, squeeze=False
+    )
+    flat = axes.ravel()
+    for ax, condition in zip(flat[: len(conditions)], conditions, strict=True):
+        for i, (method, summary) in enumerate(summaries.items()):
+            group = summary[summary["condition"] == condition].sort_values("num_timesteps")
+            if group.empty:
+                continue
+            color = f"C{i % 10}"
+            steps = group["num_timesteps"]
+            ax.plot(steps, group["median"], "o-", ms=3, color=color, label=method_label(method))
+            ax.fill_between(
+                steps, group["median_low"], group["median_high"], color=color, alpha=0.2
+            )
+        for step, label in marks:
+            ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
+        ax.set_title(condition_label(condition))
+        ax.set_ylim(-0.05, 1.05)
+    for ax in flat[len(conditions) :]:
+        ax.set_visible(False)
+    for ax in flat[(rows - 1) * cols :]:
+        ax.set_xlabel("training timesteps")
+    for ax in flat[::cols]:
+        ax.set_ylabel("median score (95% CI)")
+    flat[0].legend(fontsize="small")
+    fig.suptitle(title)
+    return save_figure(fig, out, "over_training")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="one folder per method")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--title", default="scores along training (greedy)")
+    parser.add_argument(
+        "--mark",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("STEP", "LABEL"),
+        help="a dashed vertical line at STEP, e.g. where a warm-up ends (repeatable)",
+    )
+    args = parser.parse_args()
+    marks = [(int(step), label) for step, label in args.mark]
+    path = plot(read_summaries(args.folders), args.title, args.out, marks)
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
