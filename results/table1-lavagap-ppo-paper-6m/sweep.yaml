@@ -3,6 +3,7 @@ envs:
 methods:
 - ppo
 - lr_ppo_ku
+- lr_ppo_kg
 overrides:
 - trainer=jax
 preset: paper
