@@ -49,6 +49,8 @@ from lrpg.experiments.run_config import RunConfig
 from lrpg.experiments.rundir import RunDir
 
 SCORE_COLUMNS = ["commit", "updates_done", "num_timesteps", "seed", "condition", "score"]
+# updates_done is empty for finished runs: a nullable integer, so it is not written as 280.0
+SCORE_DTYPES = {"commit": str, "updates_done": "Int64"}
 RUN_FILES = ("config.yaml", "evaluation.json", "training_state.json", "checkpoint")
 
 
@@ -174,9 +176,9 @@ def main() -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     scores_path = args.out / "scores.csv"
     scores = (
-        pd.read_csv(scores_path, dtype={"commit": str})
+        pd.read_csv(scores_path, dtype=SCORE_DTYPES)
         if scores_path.exists()
-        else pd.DataFrame(columns=SCORE_COLUMNS)
+        else pd.DataFrame(columns=SCORE_COLUMNS).astype(SCORE_DTYPES)
     )
     commits = [git("rev-parse", "--short", c).decode().strip() for c in args.commits]
     env_id = None
@@ -189,6 +191,7 @@ def main() -> int:
                 continue
             print(f"{commit}: scoring {len(runs)} agents", file=sys.stderr, flush=True)
             rows = pd.DataFrame(scores_at(commit, runs), columns=SCORE_COLUMNS)
+        rows = rows.astype(SCORE_DTYPES)
         scores = rows if scores.empty else pd.concat([scores, rows], ignore_index=True)
         scores.to_csv(scores_path, index=False)
         print(f"{commit}: step {int(rows['num_timesteps'].iloc[0])} written", file=sys.stderr)
