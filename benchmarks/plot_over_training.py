@@ -82,7 +82,6 @@ def plot(
         for step, label in marks:
             ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
         ax.set_title(condition_label(condition))
-        ax.set_ylim(-0.05, 1.05)
     for ax in flat[len(conditions) :]:
         ax.set_visible(False)
     for ax in flat[(rows - 1) * cols :]:
@@ -98,7 +97,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("folders", nargs="+", type=Path, help="one folder per method")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--title", default="scores along training (greedy)")
+    parser.add_argument("--title", default="scores along training")
     parser.add_argument(
         "--mark",
         nargs=2,
