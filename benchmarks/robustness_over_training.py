@@ -38,6 +38,7 @@ import tempfile
 from pathlib import Path
 
 import pandas as pd
+import yaml
 
 from lrpg.experiments.jax_checkpoint import read_jax_checkpoint
 from lrpg.experiments.jax_trainer import checkpoint_models
@@ -78,6 +79,15 @@ def runs_at(commit: str, folder: str, method: str, scratch: Path) -> list[RunDir
         tar.extractall(scratch, filter="data")
     runs = [RunDir(scratch / folder / name) for name in names]
     return sorted(runs, key=lambda run: RunConfig.from_dict(run.read_config()).seed)
+
+
+def env_of(commit: str, folder: str, method: str) -> str:
+    """The environment id in the config of the method's first run of ``folder`` at ``commit``
+    (read from git, nothing unpacked)."""
+    names = git("ls-tree", "--name-only", f"{commit}:{folder}").decode().split()
+    name = min(n for n in names if f"__{method}__s" in n)
+    config = yaml.safe_load(git("show", f"{commit}:{folder}/{name}/config.yaml"))
+    return RunConfig.from_dict(config).env_id
 
 
 def scores_at(commit: str, runs: list[RunDir]) -> list[dict[str, object]]:
@@ -181,14 +191,12 @@ def main() -> int:
         else pd.DataFrame(columns=SCORE_COLUMNS).astype(SCORE_DTYPES)
     )
     commits = [git("rev-parse", "--short", c).decode().strip() for c in args.commits]
-    env_id = None
     for commit in commits:
+        if commit in set(scores["commit"]):
+            print(f"{commit}: already scored", file=sys.stderr)
+            continue
         with tempfile.TemporaryDirectory() as scratch:
             runs = runs_at(commit, folder, args.method, Path(scratch))
-            env_id = RunConfig.from_dict(runs[0].read_config()).env_id
-            if commit in set(scores["commit"]):
-                print(f"{commit}: already scored", file=sys.stderr)
-                continue
             print(f"{commit}: scoring {len(runs)} agents", file=sys.stderr, flush=True)
             rows = pd.DataFrame(scores_at(commit, runs), columns=SCORE_COLUMNS)
         rows = rows.astype(SCORE_DTYPES)
@@ -196,6 +204,7 @@ def main() -> int:
         scores.to_csv(scores_path, index=False)
         print(f"{commit}: step {int(rows['num_timesteps'].iloc[0])} written", file=sys.stderr)
     scores = scores[scores["commit"].isin(commits)]
+    env_id = env_of(commits[-1], folder, args.method)
     summary = summary_of(scores, env_id, args.method)
     summary.to_csv(args.out / "summary.csv", index=False)
     plot(summary, f"{env_id}, {args.method}: scores along training", args.out)
