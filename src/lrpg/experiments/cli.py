@@ -202,10 +202,19 @@ def _reevaluate(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from lrpg.experiments.report import build_report
+    from lrpg.experiments.report import build_report, incomplete_runs
 
     report = build_report(args.dirs, out=args.out, reps=args.reps, plots=not args.no_plots)
     print(report["markdown"])
+    left_out = incomplete_runs(args.dirs)
+    if left_out:
+        names = ", ".join(run.path.name for run in left_out[:3])
+        more = f" and {len(left_out) - 3} more" if len(left_out) > 3 else ""
+        print(
+            f"note: {len(left_out)} run(s) without a DONE marker (in training or not yet "
+            f"evaluated) are not in this report: {names}{more}",
+            file=sys.stderr,
+        )
     return 0
 
 

@@ -53,6 +53,7 @@ from lrpg.experiments.report.build import build_report
 from lrpg.experiments.report.loading import (
     constraint_traces,
     find_runs,
+    incomplete_runs,
     learning_curves,
     load_episodes,
 )
@@ -92,6 +93,7 @@ __all__ = [
     "build_report",
     "env_stem",
     "find_runs",
+    "incomplete_runs",
     "constraint_traces",
     "learning_curves",
     "load_episodes",

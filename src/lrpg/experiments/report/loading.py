@@ -20,6 +20,14 @@ def find_runs(sweep_dirs: Iterable[str | os.PathLike[str]]) -> list[RunDir]:
     return runs_under(sweep_dirs, ("done",))
 
 
+def incomplete_runs(sweep_dirs: Iterable[str | os.PathLike[str]]) -> list[RunDir]:
+    """The runs under the given directories that the report leaves out: a ``config.yaml`` but
+    no ``DONE`` marker (in training, interrupted, or trained and not yet evaluated), so that a
+    report of a folder still in training can say what it does not show."""
+    states = ("new", "partial", "trained")
+    return [run for run in runs_under(sweep_dirs, states) if run.config_path.exists()]
+
+
 def load_episodes(runs: Sequence[RunDir]) -> pd.DataFrame:
     """One row per evaluation episode: env_id, method, column, algo, seed, condition,
     episode, return, length, tolerance.
