@@ -4,7 +4,7 @@ methods:
 - ppo
 - lr_ppo_ku
 - lr_ppo_kg
-- sa_ppo_k1
+- sa_ppo_k0.1
 overrides:
 - trainer=jax
 preset: paper
