@@ -1,0 +1,134 @@
+"""Each agent's training return along training, one panel per method and a line per agent:
+where a median hides what happens to single agents, such as SA-PPO's term taking one agent's
+task and leaving another's::
+
+    .venv/bin/python benchmarks/plot_agent_returns.py results/table1-lavagap-ppo-paper-6m \\
+        --methods sa_ppo_k1 sa_ppo_k0.1 --in-training --from-step 1800000 \\
+        --mark 2000896 "robustness term starts" \\
+        --out results/table1-lavagap-ppo-paper-6m-over-training
+
+Writes ``<out>/agent_returns.png``. The values are each run's logged ``rollout/ep_rew_mean``
+(the mean return of its last 100 training episodes, with the training disturbance that the
+method trains under), from ``progress.csv``; ``--in-training`` reads the runs of JAX cells
+still in training instead, from the log their committed ``checkpoint/`` holds. Nothing is
+trained or scored here: the plot is of committed data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from lrpg.experiments.curves import method_label
+from lrpg.experiments.jax_trainer import training_log_csv
+from lrpg.experiments.report.plots import save_figure
+from lrpg.experiments.rundir import runs_under
+
+STEP_COLUMN = "time/total_timesteps"
+RETURN_COLUMN = "rollout/ep_rew_mean"
+
+
+def agent_returns(
+    sweeps: Sequence[str], methods: Sequence[str], in_training: bool
+) -> dict[str, dict[int, pd.DataFrame]]:
+    """Per method (in the order given) and seed, the run's steps and training returns.
+
+    :raises ValueError: when a method has no run under ``sweeps`` with a training log, or two
+        runs of one method share a seed (give one sweep per environment).
+    """
+    states = ("partial",) if in_training else ("done",)
+    found: dict[str, dict[int, pd.DataFrame]] = {method: {} for method in methods}
+    for run in runs_under(sweeps, states):
+        if not run.config_path.exists():
+            continue  # a non-run folder such as report/
+        config = run.read_config()
+        if config["method"] not in found:
+            continue
+        text = training_log_csv(run)
+        if text is None:
+            continue
+        log = pd.read_csv(io.StringIO(text))
+        curve = log[[STEP_COLUMN, RETURN_COLUMN]].dropna().sort_values(STEP_COLUMN)
+        seeds = found[config["method"]]
+        if config["seed"] in seeds:
+            raise ValueError(
+                f"two runs of {config['method']} with seed {config['seed']} under {sweeps}: "
+                "give the sweep of one environment"
+            )
+        seeds[config["seed"]] = curve
+    which = "JAX run in training" if in_training else "complete run"
+    for method, seeds in found.items():
+        if not seeds:
+            raise ValueError(f"no {which} of method {method!r} with a training log under {sweeps}")
+    return found
+
+
+def plot(
+    returns: dict[str, dict[int, pd.DataFrame]],
+    out: Path,
+    title: str,
+    from_step: int = 0,
+    marks: Sequence[tuple[int, str]] = (),
+) -> Path:
+    """One panel per method, a line per agent (labelled by seed) from ``from_step`` on; each
+    of ``marks`` (step, label) a dashed vertical line in every panel."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(
+        1, len(returns), figsize=(5 * len(returns), 3.5), sharey=True, squeeze=False
+    )
+    for ax, (method, seeds) in zip(axes[0], returns.items(), strict=True):
+        for i, (seed, curve) in enumerate(sorted(seeds.items())):
+            shown = curve[curve[STEP_COLUMN] >= from_step]
+            ax.plot(
+                shown[STEP_COLUMN], shown[RETURN_COLUMN], lw=1, color=f"C{i % 10}", label=f"s{seed}"
+            )
+        for step, label in marks:
+            ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
+        ax.set_title(method_label(method))
+        ax.set_xlabel("training timesteps")
+    axes[0][0].set_ylabel("training return (last 100 episodes)")
+    axes[0][-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1))
+    fig.suptitle(title)
+    return save_figure(fig, out, "agent_returns")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sweeps", nargs="+", help="the sweep folder(s) of one environment")
+    parser.add_argument("--methods", nargs="+", required=True, help="e.g. sa_ppo_k1 ppo")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--title", default="training return per agent")
+    parser.add_argument("--from-step", type=int, default=0, help="start the x axis here")
+    parser.add_argument(
+        "--in-training",
+        action="store_true",
+        help="read unfinished JAX runs' checkpoints instead of finished runs' progress.csv",
+    )
+    parser.add_argument(
+        "--mark",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("STEP", "LABEL"),
+        help="a dashed vertical line at STEP, e.g. where a warm-up ends (repeatable)",
+    )
+    args = parser.parse_args()
+    try:
+        returns = agent_returns(args.sweeps, args.methods, args.in_training)
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
+    marks = [(int(step), label) for step, label in args.mark]
+    print(plot(returns, args.out, args.title, args.from_step, marks))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
