@@ -20,7 +20,8 @@ already holds, so a stopped run goes on where it stopped):
 
 * ``scores.csv``: commit, updates_done (empty for finished runs), num_timesteps, seed,
   condition, score (the agent's mean return over the condition's episodes);
-* ``summary.csv``: per step and condition the report's statistics of the agents' scores
+* ``summary.csv``: per step and condition (every commit ``scores.csv`` holds, so a later
+  commit can be added by naming it alone) the report's statistics of the agents' scores
   (:func:`lrpg.experiments.report.statistics.summarize`: median with its 95% bootstrap
   interval, std, IQM with its interval), with the commit they came from;
 * ``robustness_over_training.png``: the median and IQM per condition against training steps.
@@ -203,7 +204,8 @@ def main() -> int:
         scores = rows if scores.empty else pd.concat([scores, rows], ignore_index=True)
         scores.to_csv(scores_path, index=False)
         print(f"{commit}: step {int(rows['num_timesteps'].iloc[0])} written", file=sys.stderr)
-    scores = scores[scores["commit"].isin(commits)]
+    # every commit scored into this folder, not only those named now: the summary and plot
+    # always describe the whole of scores.csv (an earlier run's commits included)
     env_id = env_of(commits[-1], folder, args.method)
     summary = summary_of(scores, env_id, args.method)
     summary.to_csv(args.out / "summary.csv", index=False)
