@@ -187,7 +187,8 @@ def main() -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     scores_path = args.out / "scores.csv"
     scores = (
-        pd.read_csv(scores_path, dtype=SCORE_DTYPES)
+        # round_trip: the scores as they were written, so a rerun's summary is the first one's
+        pd.read_csv(scores_path, dtype=SCORE_DTYPES, float_precision="round_trip")
         if scores_path.exists()
         else pd.DataFrame(columns=SCORE_COLUMNS).astype(SCORE_DTYPES)
     )
