@@ -17,18 +17,18 @@ trained or scored here: the plot is of committed data.
 from __future__ import annotations
 
 import argparse
-import io
 from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
-from lrpg.experiments.curves import method_label
-from lrpg.experiments.jax_trainer import training_log_csv
-from lrpg.experiments.report.plots import save_figure
-from lrpg.experiments.rundir import runs_under
+# sibling scripts: benchmarks/ is on sys.path when this file is run as a script
+from plot_over_training import add_mark_argument, draw_marks, marks_of
+from training_log_at import STEP_COLUMN, method_logs
 
-STEP_COLUMN = "time/total_timesteps"
+from lrpg.experiments.curves import method_label
+from lrpg.experiments.report.plots import save_figure
+
 RETURN_COLUMN = "rollout/ep_rew_mean"
 
 
@@ -40,30 +40,22 @@ def agent_returns(
     :raises ValueError: when a method has no run under ``sweeps`` with a training log, or two
         runs of one method share a seed (give one sweep per environment).
     """
-    states = ("partial",) if in_training else ("done",)
-    found: dict[str, dict[int, pd.DataFrame]] = {method: {} for method in methods}
-    for run in runs_under(sweeps, states):
-        if not run.config_path.exists():
-            continue  # a non-run folder such as report/
-        config = run.read_config()
-        if config["method"] not in found:
-            continue
-        text = training_log_csv(run)
-        if text is None:
-            continue
-        log = pd.read_csv(io.StringIO(text))
-        curve = log[[STEP_COLUMN, RETURN_COLUMN]].dropna().sort_values(STEP_COLUMN)
-        seeds = found[config["method"]]
-        if config["seed"] in seeds:
-            raise ValueError(
-                f"two runs of {config['method']} with seed {config['seed']} under {sweeps}: "
-                "give the sweep of one environment"
+    found: dict[str, dict[int, pd.DataFrame]] = {}
+    for method in methods:
+        seeds: dict[int, pd.DataFrame] = {}
+        for config, log in method_logs(sweeps, method, in_training):
+            if config["seed"] in seeds:
+                raise ValueError(
+                    f"two runs of {method} with seed {config['seed']} under {sweeps}: "
+                    "give the sweep of one environment"
+                )
+            seeds[config["seed"]] = (
+                log[[STEP_COLUMN, RETURN_COLUMN]].dropna().sort_values(STEP_COLUMN)
             )
-        seeds[config["seed"]] = curve
-    which = "JAX run in training" if in_training else "complete run"
-    for method, seeds in found.items():
         if not seeds:
+            which = "JAX run in training" if in_training else "complete run"
             raise ValueError(f"no {which} of method {method!r} with a training log under {sweeps}")
+        found[method] = seeds
     return found
 
 
@@ -90,8 +82,7 @@ def plot(
             ax.plot(
                 shown[STEP_COLUMN], shown[RETURN_COLUMN], lw=1, color=f"C{i % 10}", label=f"s{seed}"
             )
-        for step, label in marks:
-            ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
+        draw_marks(ax, marks)
         ax.set_title(method_label(method))
         ax.set_xlabel("training timesteps")
     axes[0][0].set_ylabel("training return (last 100 episodes)")
@@ -112,21 +103,13 @@ def main() -> int:
         action="store_true",
         help="read unfinished JAX runs' checkpoints instead of finished runs' progress.csv",
     )
-    parser.add_argument(
-        "--mark",
-        nargs=2,
-        action="append",
-        default=[],
-        metavar=("STEP", "LABEL"),
-        help="a dashed vertical line at STEP, e.g. where a warm-up ends (repeatable)",
-    )
+    add_mark_argument(parser)
     args = parser.parse_args()
     try:
         returns = agent_returns(args.sweeps, args.methods, args.in_training)
     except ValueError as error:
         raise SystemExit(str(error)) from error
-    marks = [(int(step), label) for step, label in args.mark]
-    print(plot(returns, args.out, args.title, args.from_step, marks))
+    print(plot(returns, args.out, args.title, args.from_step, marks_of(args)))
     return 0
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -46,6 +47,30 @@ def read_summaries(folders: list[Path]) -> dict[str, pd.DataFrame]:
             raise ValueError(f"two folders are named {folder.name!r}: one per method")
         summaries[folder.name] = summary
     return summaries
+
+
+def add_mark_argument(parser: argparse.ArgumentParser) -> None:
+    """``--mark STEP LABEL`` (repeatable), read by :func:`marks_of`; also used by
+    ``benchmarks/plot_agent_returns.py``."""
+    parser.add_argument(
+        "--mark",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("STEP", "LABEL"),
+        help="a dashed vertical line at STEP, e.g. where a warm-up ends (repeatable)",
+    )
+
+
+def marks_of(args: argparse.Namespace) -> list[tuple[int, str]]:
+    """The (step, label) pairs given with ``--mark``."""
+    return [(int(step), label) for step, label in args.mark]
+
+
+def draw_marks(ax: Any, marks: Sequence[tuple[int, str]]) -> None:
+    """Each of ``marks`` (step, label) a dashed vertical line in ``ax``."""
+    for step, label in marks:
+        ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
 
 
 def plot(
@@ -79,8 +104,7 @@ def plot(
             ax.fill_between(
                 steps, group["median_low"], group["median_high"], color=color, alpha=0.2
             )
-        for step, label in marks:
-            ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
+        draw_marks(ax, marks)
         ax.set_title(condition_label(condition))
     for ax in flat[len(conditions) :]:
         ax.set_visible(False)
@@ -98,17 +122,9 @@ def main() -> int:
     parser.add_argument("folders", nargs="+", type=Path, help="one folder per method")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--title", default="scores along training")
-    parser.add_argument(
-        "--mark",
-        nargs=2,
-        action="append",
-        default=[],
-        metavar=("STEP", "LABEL"),
-        help="a dashed vertical line at STEP, e.g. where a warm-up ends (repeatable)",
-    )
+    add_mark_argument(parser)
     args = parser.parse_args()
-    marks = [(int(step), label) for step, label in args.mark]
-    path = plot(read_summaries(args.folders), args.title, args.out, marks)
+    path = plot(read_summaries(args.folders), args.title, args.out, marks_of(args))
     print(path)
     return 0
 

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import io
+from collections.abc import Sequence
+from typing import Any
 
 import pandas as pd
 
@@ -28,6 +30,27 @@ from lrpg.experiments.jax_trainer import training_log_csv
 from lrpg.experiments.rundir import runs_under
 
 STEP_COLUMN = "time/total_timesteps"
+
+
+def method_logs(
+    sweeps: Sequence[str], method: str, in_training: bool
+) -> list[tuple[dict[str, Any], pd.DataFrame]]:
+    """Each run of ``method`` under ``sweeps`` with a training log, as its config and the log:
+    finished runs (``DONE``), or with ``in_training`` the JAX runs still in training (their
+    checkpoint's log). Also used by ``benchmarks/plot_agent_returns.py``."""
+    # "partial" is any other non-empty folder too, such as report/: keep those with a config
+    states = ("partial",) if in_training else ("done",)
+    logs = []
+    for run in runs_under(sweeps, states):
+        if not run.config_path.exists():
+            continue
+        config = run.read_config()
+        if config["method"] != method:
+            continue
+        text = training_log_csv(run)
+        if text is not None:
+            logs.append((config, pd.read_csv(io.StringIO(text))))
+    return logs
 
 
 def values_at(log: pd.DataFrame, steps: list[int], column: str) -> list[float]:
@@ -58,18 +81,7 @@ def main() -> int:
     )
     args = parser.parse_args()
     rows = []
-    # "partial" is any other non-empty folder too, such as report/: keep those with a config
-    states = ("partial",) if args.in_training else ("done",)
-    for run in runs_under(args.sweeps, states):
-        if not run.config_path.exists():
-            continue
-        config = run.read_config()
-        if config["method"] != args.method:
-            continue
-        text = training_log_csv(run)
-        if text is None:
-            continue
-        log = pd.read_csv(io.StringIO(text))
+    for config, log in method_logs(args.sweeps, args.method, args.in_training):
         for column in args.columns:
             values = values_at(log, args.steps, column)
             rows.append([config["env_id"], config["seed"], column, *values])
