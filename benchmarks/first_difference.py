@@ -29,8 +29,11 @@ from collections.abc import Sequence
 
 import pandas as pd
 
+# a sibling script: benchmarks/ is on sys.path when this file is run as a script
+from training_log_at import method_runs
+
 from lrpg.experiments.jax_trainer import training_log_csv
-from lrpg.experiments.rundir import RunDir, runs_under
+from lrpg.experiments.rundir import RunDir
 
 STEP_COLUMN = "time/total_timesteps"
 UPDATE_COLUMN = "time/iterations"
@@ -71,12 +74,7 @@ def logs_by_seed(sweep: str, method: str) -> dict[tuple[str, int], pd.DataFrame]
     :raises SystemExit: when the sweep holds no run of the method with a log.
     """
     logs = {}
-    for run in runs_under([sweep], ("partial", "trained", "done")):
-        if not run.config_path.exists():  # report/ and the like
-            continue
-        config = run.read_config()
-        if config["method"] != method:
-            continue
+    for run, config in method_runs([sweep], method, ("partial", "trained", "done")):
         log = read_log(run)
         if log is not None:
             logs[(config["env_id"], int(config["seed"]))] = log

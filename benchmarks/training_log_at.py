@@ -21,15 +21,30 @@ from __future__ import annotations
 
 import argparse
 import io
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import pandas as pd
 
 from lrpg.experiments.jax_trainer import training_log_csv
-from lrpg.experiments.rundir import runs_under
+from lrpg.experiments.rundir import RunDir, runs_under
 
 STEP_COLUMN = "time/total_timesteps"
+
+
+def method_runs(
+    sweeps: Sequence[str], method: str, states: Sequence[str]
+) -> Iterator[tuple[RunDir, dict[str, Any]]]:
+    """Each run of ``method`` under ``sweeps`` in one of ``states``
+    (:func:`~lrpg.experiments.rundir.runs_under`), with its config. Also used by
+    ``benchmarks/first_difference.py``."""
+    for run in runs_under(sweeps, states):
+        # "partial" is any other non-empty folder too, such as report/: keep those with a config
+        if not run.config_path.exists():
+            continue
+        config = run.read_config()
+        if config["method"] == method:
+            yield run, config
 
 
 def method_logs(
@@ -38,15 +53,9 @@ def method_logs(
     """Each run of ``method`` under ``sweeps`` with a training log, as its config and the log:
     finished runs (``DONE``), or with ``in_training`` the JAX runs still in training (their
     checkpoint's log). Also used by ``benchmarks/plot_agent_returns.py``."""
-    # "partial" is any other non-empty folder too, such as report/: keep those with a config
     states = ("partial",) if in_training else ("done",)
     logs = []
-    for run in runs_under(sweeps, states):
-        if not run.config_path.exists():
-            continue
-        config = run.read_config()
-        if config["method"] != method:
-            continue
+    for run, config in method_runs(sweeps, method, states):
         text = training_log_csv(run)
         if text is not None:
             logs.append((config, pd.read_csv(io.StringIO(text))))
