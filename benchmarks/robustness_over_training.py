@@ -158,7 +158,7 @@ def plot(summary: pd.DataFrame, title: str, out: Path) -> Path:
 
     from lrpg.experiments.paper import condition_label
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8.5, 4.5))
     for i, (condition, group) in enumerate(summary.groupby("condition", sort=False)):
         group = group.sort_values("num_timesteps")
         color = f"C{i % 10}"
@@ -169,7 +169,8 @@ def plot(summary: pd.DataFrame, title: str, out: Path) -> Path:
     ax.set_xlabel("training timesteps")
     ax.set_ylabel("score (median: solid; IQM, 95% interval: dotted, shaded)")
     ax.set_title(title)
-    ax.legend(fontsize="small")
+    # outside the axes: once the intervals are wide, no corner inside is free of lines
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1))
     return save_figure(fig, out, "robustness_over_training")
 
 
