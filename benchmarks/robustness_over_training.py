@@ -41,7 +41,7 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-from lrpg.experiments.jax_checkpoint import read_jax_checkpoint
+from lrpg.experiments.jax_checkpoint import jax_checkpoint_info
 from lrpg.experiments.jax_trainer import checkpoint_models
 from lrpg.experiments.methods import get_method
 from lrpg.experiments.protocol import evaluate_agent
@@ -112,7 +112,7 @@ def scores_at(commit: str, runs: list[RunDir]) -> list[dict[str, object]]:
             for model, config, run in zip(models, configs, runs, strict=True)
         ]
         steps = [model.num_timesteps for model in models]
-        updates = [read_jax_checkpoint(run.path)["updates_done"] for run in runs]
+        updates = [jax_checkpoint_info(run.path)["updates_done"] for run in runs]
     rows = []
     for config, evaluation, step, update in zip(configs, evaluations, steps, updates, strict=True):
         for condition, data in evaluation["conditions"].items():

@@ -13,6 +13,7 @@ from types import SimpleNamespace
 import numpy as np
 
 import lrpg.experiments.checkpoint as checkpoint_module
+import lrpg.experiments.jax_checkpoint as jax_checkpoint_module
 from lrpg.experiments.checkpoint import (
     CHECKPOINT_DIR,
     PREVIOUS_CHECKPOINT_DIR,
@@ -22,6 +23,7 @@ from lrpg.experiments.checkpoint import (
     start_checkpoint,
 )
 from lrpg.experiments.jax_checkpoint import (
+    jax_checkpoint_info,
     read_jax_checkpoint,
     resume_point,
     write_jax_checkpoint,
@@ -176,6 +178,35 @@ def test_the_latest_checkpoint_is_found_without_reading_the_previous_one(tmp_pat
     assert hashed and set(hashed) == {CHECKPOINT_DIR}
     assert read_jax_checkpoint(run.path, previous=True)["updates_done"] == 1
     assert PREVIOUS_CHECKPOINT_DIR in hashed
+
+
+def test_a_checkpoints_info_is_its_record_without_its_arrays(tmp_path, monkeypatch):
+    """jax_checkpoint_info gives what read_jax_checkpoint gives but the arrays, latest and
+    previous, without opening the arrays' files; None where read_jax_checkpoint finds none."""
+    runs = _runs(tmp_path)
+    _write(runs[0], 0, 1)
+    _write(runs[0], 0, 2)
+    for previous, updates in ((False, 2), (True, 1)):
+        full = read_jax_checkpoint(runs[0].path, previous=previous)
+        assert {k: v for k, v in full.items() if k not in ("state", "metrics")} == {
+            "updates_done": updates,
+            "cell_seeds": SEEDS,
+            "train_seconds": 10.0 * updates,
+            "trained_on": None,
+        }
+
+        def no_arrays(path):
+            raise AssertionError(f"{path} was loaded")
+
+        with monkeypatch.context() as patched:
+            patched.setattr(jax_checkpoint_module, "_leaves", no_arrays)
+            info = jax_checkpoint_info(runs[0].path, previous=previous)
+        assert info == {k: v for k, v in full.items() if k not in ("state", "metrics")}
+    assert jax_checkpoint_info(runs[1].path) is None  # no checkpoint
+    _write(runs[1], 1, 1)
+    assert jax_checkpoint_info(runs[1].path, previous=True) is None  # nothing before the first
+    (runs[1].path / CHECKPOINT_DIR / "jax_state.npz").write_bytes(b"not the file")
+    assert jax_checkpoint_info(runs[1].path) is None  # damaged
 
 
 def test_only_jax_checkpoints_keep_the_previous_one_and_removal_takes_it(tmp_path):

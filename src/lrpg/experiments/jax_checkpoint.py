@@ -185,12 +185,34 @@ def write_cell_checkpoints(
         )
 
 
+def jax_checkpoint_info(run_path: str | Path, previous: bool = False) -> dict[str, Any] | None:
+    """What the run's JAX checkpoint says of itself, without its arrays: ``updates_done``,
+    ``cell_seeds``, ``train_seconds`` and ``trained_on`` (each None in a checkpoint written
+    before it was recorded); None when it has none (or an SB3 checkpoint). ``previous``: the one
+    before the latest instead (``checkpoint.prev/``, or ``checkpoint.old/`` after a swap was
+    killed). For asking which cell and update a checkpoint holds without loading it."""
+    found = _find_checkpoint(run_path, previous)
+    return None if found is None else found[1]
+
+
 def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[str, Any] | None:
-    """The run's complete JAX checkpoint: ``updates_done``, ``cell_seeds``, ``train_seconds``
-    and ``trained_on`` (each None in a checkpoint written before it was recorded), ``state``
-    and ``metrics`` (lists of arrays); None when it has none (or an SB3 checkpoint).
-    ``previous``: the one before the latest instead (``checkpoint.prev/``, or
-    ``checkpoint.old/`` after a swap was killed)."""
+    """The run's complete JAX checkpoint: what :func:`jax_checkpoint_info` gives, with
+    ``state`` and ``metrics`` (lists of arrays); None when it has none (or an SB3 checkpoint).
+    ``previous``: the one before the latest instead."""
+    found = _find_checkpoint(run_path, previous)
+    if found is None:
+        return None
+    folder, info = found
+    return {
+        **info,
+        "state": _leaves(folder / STATE_FILE),
+        "metrics": _leaves(folder / METRICS_FILE),
+    }
+
+
+def _find_checkpoint(run_path: str | Path, previous: bool) -> tuple[Path, dict[str, Any]] | None:
+    """The run's latest (``previous``: second latest) complete JAX checkpoint: its folder and
+    its ``state.json`` as :func:`jax_checkpoint_info` gives it."""
     index = 1 if previous else 0
     folder = next(itertools.islice(complete_checkpoints(run_path), index, None), None)
     if folder is None or not (folder / STATE_FILE).is_file():
@@ -198,13 +220,11 @@ def read_jax_checkpoint(run_path: str | Path, previous: bool = False) -> dict[st
     info = json.loads((folder / CHECKPOINT_STATE).read_text())
     if info.get("trainer") != "jax":
         return None
-    return {
+    return folder, {
         "updates_done": int(info["updates_done"]),
         "cell_seeds": [int(s) for s in info["cell_seeds"]],
         "train_seconds": _seconds(info.get("train_seconds")),
         "trained_on": info.get("trained_on"),
-        "state": _leaves(folder / STATE_FILE),
-        "metrics": _leaves(folder / METRICS_FILE),
     }
 
 
@@ -237,6 +257,7 @@ def resume_point(runs: Sequence[Any], seeds: Sequence[int]) -> list[dict[str, An
 
 
 __all__ = [
+    "jax_checkpoint_info",
     "read_jax_checkpoint",
     "restored_metrics",
     "restored_state",

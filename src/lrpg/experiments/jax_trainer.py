@@ -38,6 +38,7 @@ from typing import Any
 
 from lrpg.experiments.checkpoint import train_seconds_so_far, trained_on_so_far
 from lrpg.experiments.jax_checkpoint import (
+    jax_checkpoint_info,
     read_jax_checkpoint,
     restored_metrics,
     restored_state,
@@ -482,7 +483,7 @@ def checkpoint_models(runs: Sequence[RunDir]) -> list[Any]:
     if len({_cell_key(c) for c in configs}) != 1:
         raise ValueError("checkpoint_models: the runs' configs may differ only in their seed")
     seeds = [c.seed for c in configs]
-    latest = read_jax_checkpoint(runs[0].path)
+    latest = jax_checkpoint_info(runs[0].path)  # its cell; resume_point loads the arrays
     if latest is None:
         raise ValueError(f"checkpoint_models: {str(runs[0].path)!r} holds no JAX checkpoint")
     if sorted(latest["cell_seeds"]) != sorted(seeds):
