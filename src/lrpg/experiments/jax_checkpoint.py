@@ -190,7 +190,8 @@ def jax_checkpoint_info(run_path: str | Path, previous: bool = False) -> dict[st
     ``cell_seeds``, ``train_seconds`` and ``trained_on`` (each None in a checkpoint written
     before it was recorded); None when it has none (or an SB3 checkpoint). ``previous``: the one
     before the latest instead (``checkpoint.prev/``, or ``checkpoint.old/`` after a swap was
-    killed). For asking which cell and update a checkpoint holds without loading it."""
+    killed). For asking which cell and update a checkpoint holds without loading its arrays
+    (its files are still checked against its ``CHECKPOINT`` marker, as for every read)."""
     found = _find_checkpoint(run_path, previous)
     return None if found is None else found[1]
 
