@@ -186,22 +186,22 @@ def test_a_checkpoints_info_is_its_record_without_its_arrays(tmp_path, monkeypat
     runs = _runs(tmp_path)
     _write(runs[0], 0, 1)
     _write(runs[0], 0, 2)
+
+    def no_arrays(path):
+        raise AssertionError(f"{path} was loaded")
+
     for previous, updates in ((False, 2), (True, 1)):
         full = read_jax_checkpoint(runs[0].path, previous=previous)
-        assert {k: v for k, v in full.items() if k not in ("state", "metrics")} == {
+        record = {k: v for k, v in full.items() if k not in ("state", "metrics")}
+        assert record == {
             "updates_done": updates,
             "cell_seeds": SEEDS,
             "train_seconds": 10.0 * updates,
             "trained_on": None,
         }
-
-        def no_arrays(path):
-            raise AssertionError(f"{path} was loaded")
-
         with monkeypatch.context() as patched:
             patched.setattr(jax_checkpoint_module, "_leaves", no_arrays)
-            info = jax_checkpoint_info(runs[0].path, previous=previous)
-        assert info == {k: v for k, v in full.items() if k not in ("state", "metrics")}
+            assert jax_checkpoint_info(runs[0].path, previous=previous) == record
     assert jax_checkpoint_info(runs[1].path) is None  # no checkpoint
     _write(runs[1], 1, 1)
     assert jax_checkpoint_info(runs[1].path, previous=True) is None  # nothing before the first
