@@ -1,0 +1,313 @@
+"""The analysis scripts behind statements and plots in results/README.md: reading committed runs'
+training logs, scoring a cell from its committed checkpoints, and the plots of both. They read
+data the project commits, so a silent mistake here is a wrong published number."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import plot_agent_returns
+import plot_over_training
+import pytest
+import robustness_over_training as rot
+import training_log_at
+
+from lrpg.experiments.config import resolve_run_config
+from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_write_yaml
+from lrpg.experiments.runner import run_name
+from run_fixtures import write_finished_run
+
+ENV = "MiniGrid-LavaGapS6-v0"
+STEP = training_log_at.STEP_COLUMN
+RETURN = plot_agent_returns.RETURN_COLUMN
+
+
+def finished_run(sweep: Path, method: str, seed: int, log: pd.DataFrame | None = None) -> Path:
+    """A finished run of ``method`` with a clean score of ``seed / 10`` and, given, ``log`` as
+    its ``progress.csv``."""
+    config = resolve_run_config(method, ENV, seed, "quick", ["protocol.conditions=[clean]"])
+    path = write_finished_run(sweep, run_name(method, ENV, seed), config, {"clean": [seed / 10]})
+    if log is not None:
+        log.to_csv(path / PROGRESS_FILE, index=False)
+    return path
+
+
+def log_of(steps: list[int], returns: list[float]) -> pd.DataFrame:
+    return pd.DataFrame({STEP: steps, RETURN: returns, "train/loss": np.arange(len(steps))})
+
+
+# ----------------------------------------------------------------------------------------------
+# training_log_at.py
+# ----------------------------------------------------------------------------------------------
+def test_a_value_is_the_last_logged_row_at_or_before_the_step():
+    # rows out of order on purpose: the log is sorted by step before reading
+    log = log_of([300, 100, 200], [0.7, float("nan"), 0.5])
+    got = training_log_at.values_at(log, [50, 100, 150, 200, 299, 300, 10_000], RETURN)
+    # before the first row: NaN; at 100 and 150 the row at 100 holds no return yet: NaN
+    np.testing.assert_array_equal(got, [np.nan, np.nan, np.nan, 0.5, 0.5, 0.7, 0.7])
+
+
+def test_a_missing_column_is_named_with_the_columns_the_log_has():
+    with pytest.raises(ValueError, match=r"no column 'rollout/ep_rew_max'.*train/loss"):
+        training_log_at.values_at(log_of([1], [0.0]), [1], "rollout/ep_rew_max")
+
+
+def test_the_logs_of_a_method_are_its_finished_runs_with_a_log(tmp_path: Path):
+    logs = {seed: log_of([2048 * (seed + 1), 4096 * (seed + 1)], [0.1, 0.2]) for seed in (0, 1)}
+    for seed, log in logs.items():
+        finished_run(tmp_path, "sa_ppo_k1", seed, log)
+    finished_run(tmp_path, "ppo", 0, log_of([1], [0.9]))  # another method
+    (tmp_path / "report").mkdir()  # a folder with no config.yaml is not a run
+    (tmp_path / "report" / "table.md").write_text("|")
+    unfinished = finished_run(tmp_path, "sa_ppo_k1", 3, log_of([1], [0.5]))
+    (unfinished / "DONE").unlink()
+
+    found = training_log_at.method_logs([str(tmp_path)], "sa_ppo_k1", in_training=False)
+
+    assert [config["seed"] for config, _ in found] == [0, 1]
+    for config, log in found:
+        pd.testing.assert_frame_equal(log, logs[config["seed"]])
+    assert training_log_at.method_logs([str(tmp_path)], "lr_ppo_ku", in_training=False) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# plot_agent_returns.py
+# ----------------------------------------------------------------------------------------------
+def test_agent_returns_are_per_method_and_seed_sorted_by_step_without_empty_rows(tmp_path: Path):
+    finished_run(tmp_path, "sa_ppo_k1", 1, log_of([300, 100, 200], [0.3, float("nan"), 0.2]))
+    finished_run(tmp_path, "sa_ppo_k1", 0, log_of([100], [0.4]))
+    finished_run(tmp_path, "ppo", 0, log_of([100], [0.9]))
+
+    returns = plot_agent_returns.agent_returns([str(tmp_path)], ["ppo", "sa_ppo_k1"], False)
+
+    assert list(returns) == ["ppo", "sa_ppo_k1"]  # the order given
+    assert sorted(returns["sa_ppo_k1"]) == [0, 1]
+    curve = returns["sa_ppo_k1"][1]
+    assert list(curve.columns) == [STEP, RETURN]
+    assert curve[STEP].tolist() == [200, 300] and curve[RETURN].tolist() == [0.2, 0.3]
+
+
+def test_agent_returns_refuse_a_method_without_runs_and_a_seed_seen_twice(tmp_path: Path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    for sweep in (first, second):
+        finished_run(sweep, "ppo", 0, log_of([100], [0.9]))
+    with pytest.raises(ValueError, match="no complete run of method 'sa_ppo_k1'"):
+        plot_agent_returns.agent_returns([str(first)], ["ppo", "sa_ppo_k1"], False)
+    with pytest.raises(ValueError, match="two runs of ppo with seed 0"):
+        plot_agent_returns.agent_returns([str(first), str(second)], ["ppo"], False)
+
+
+class FigureKept:
+    """Stands in for ``save_figure``: keeps the figure to look at instead of writing it."""
+
+    def __init__(self) -> None:
+        self.figure = None
+
+    def __call__(self, fig, out: Path, stem: str) -> Path:
+        self.figure = fig
+        return out / f"{stem}.png"
+
+
+@pytest.fixture
+def kept():
+    """A :class:`FigureKept`; its figure is closed after the test."""
+    import matplotlib.pyplot as plt
+
+    kept = FigureKept()
+    yield kept
+    if kept.figure is not None:
+        plt.close(kept.figure)
+
+
+def lines_of(ax) -> list[tuple[str, list[float]]]:
+    """Each line of ``ax`` as its label and x data (vertical marks included)."""
+    return [(line.get_label(), list(line.get_xdata())) for line in ax.get_lines()]
+
+
+def test_the_agent_returns_plot_has_a_panel_per_method_and_a_line_per_agent(
+    tmp_path: Path, monkeypatch, kept: FigureKept
+):
+    monkeypatch.setattr(plot_agent_returns, "save_figure", kept)
+    returns = {
+        "ppo": {0: log_of([100, 200], [0.1, 0.2])[[STEP, RETURN]]},
+        "sa_ppo_k1": {
+            2: log_of([100, 200, 300], [0.1, 0.2, 0.3])[[STEP, RETURN]],
+            0: log_of([100, 300], [0.5, 0.6])[[STEP, RETURN]],
+        },
+    }
+
+    path = plot_agent_returns.plot(returns, tmp_path, "t", from_step=200, marks=[(250, "m")])
+
+    assert path == tmp_path / "agent_returns.png"
+    first, second = kept.figure.axes
+    assert first.get_title() == "PPO" and second.get_title() == "SA-PPO(kappa=1)"
+    assert lines_of(first)[0] == ("s0", [200])
+    # one line per seed in seed order, only the steps from from_step on, then the mark
+    assert lines_of(second)[:2] == [("s0", [300]), ("s2", [200, 300])]
+    assert lines_of(second)[2][0] == "m" and lines_of(second)[2][1][0] == 250
+
+
+# ----------------------------------------------------------------------------------------------
+# plot_over_training.py
+# ----------------------------------------------------------------------------------------------
+def summary_frame(conditions: list[str], steps: list[int], median: float) -> pd.DataFrame:
+    rows = [
+        {"num_timesteps": s, "condition": c, "median": median, "median_low": 0, "median_high": 1}
+        for s in steps
+        for c in conditions
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_summaries_are_read_per_method_folder_and_bad_folders_refused(tmp_path: Path):
+    good = tmp_path / "ppo"
+    good.mkdir()
+    summary_frame(["clean"], [10, 20], 0.5).to_csv(good / "summary.csv", index=False)
+    assert list(plot_over_training.read_summaries([good])) == ["ppo"]
+
+    empty = tmp_path / "lr_ppo_ku"
+    empty.mkdir()
+    with pytest.raises(ValueError, match="holds no summary.csv"):
+        plot_over_training.read_summaries([good, empty])
+    summary_frame(["clean"], [10], 0.5).drop(columns="median_high").to_csv(
+        empty / "summary.csv", index=False
+    )
+    with pytest.raises(ValueError, match=r"lacks the columns \['median_high'\]"):
+        plot_over_training.read_summaries([empty])
+    twin = tmp_path / "elsewhere" / "ppo"
+    twin.mkdir(parents=True)
+    (twin / "summary.csv").write_text((good / "summary.csv").read_text())
+    with pytest.raises(ValueError, match="two folders are named 'ppo'"):
+        plot_over_training.read_summaries([good, twin])
+
+
+def test_the_over_training_plot_has_a_panel_per_condition_and_a_line_per_method(
+    tmp_path: Path, monkeypatch, kept: FigureKept
+):
+    monkeypatch.setattr(plot_over_training, "save_figure", kept)
+    conditions = ["clean", "T1", "T2", "T_adv_0.5"]
+    summaries = {
+        "ppo": summary_frame(conditions, [20, 10], 0.9),
+        # a method scored under fewer conditions has no line in the others' panels
+        "lr_ppo_ku": summary_frame(["clean"], [10], 0.4),
+    }
+
+    plot_over_training.plot(summaries, "t", tmp_path, marks=[(15, "warm-up ends")])
+
+    axes = kept.figure.axes
+    assert len(axes) == 6  # a 2 x 3 grid for four conditions
+    assert [ax.get_visible() for ax in axes] == [True] * 4 + [False] * 2
+    assert [ax.get_title() for ax in axes[:4]] == ["∅", "T1", "T2", "T_adv^0.5"]
+    assert [label for label, _ in lines_of(axes[0])] == ["PPO", "LR-PPO(K_T^u)", "warm-up ends"]
+    assert lines_of(axes[0])[0][1] == [10, 20]  # sorted by step
+    assert [label for label, _ in lines_of(axes[3])] == ["PPO", "warm-up ends"]
+
+
+def test_marks_are_read_as_step_and_label_pairs():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    plot_over_training.add_mark_argument(parser)
+    args = parser.parse_args(["--mark", "2000896", "term starts", "--mark", "10", "x"])
+    assert plot_over_training.marks_of(args) == [(2000896, "term starts"), (10, "x")]
+    assert plot_over_training.marks_of(parser.parse_args([])) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# robustness_over_training.py
+# ----------------------------------------------------------------------------------------------
+def scored_run(sweep: Path, method: str, seed: int, returns: dict[str, list[float]]) -> Path:
+    """A finished run with ``returns`` per condition and its training state's step count."""
+    conditions = "protocol.conditions=[" + ",".join(returns) + "]"
+    config = resolve_run_config(method, ENV, seed, "quick", [conditions])
+    path = write_finished_run(sweep, run_name(method, ENV, seed), config, returns)
+    (path / "training_state.json").write_text(json.dumps({"num_timesteps": 4096 + seed}))
+    return path
+
+
+def test_a_finished_runs_scores_are_its_mean_return_per_condition(tmp_path: Path):
+    runs = [
+        RunDir(scored_run(tmp_path, "ppo", 0, {"clean": [1.0, 0.0], "T1": [0.5, 0.5]})),
+        RunDir(scored_run(tmp_path, "ppo", 1, {"clean": [0.25, 0.75], "T1": [0.0, 0.1]})),
+    ]
+    rows = pd.DataFrame(rot.scores_at("abc", runs))
+    assert rows.to_dict("records") == [
+        {"commit": "abc", "updates_done": None, "num_timesteps": 4096, "seed": 0}
+        | {"condition": "clean", "score": 0.5},
+        {"commit": "abc", "updates_done": None, "num_timesteps": 4096, "seed": 0}
+        | {"condition": "T1", "score": 0.5},
+        {"commit": "abc", "updates_done": None, "num_timesteps": 4097, "seed": 1}
+        | {"condition": "clean", "score": 0.5},
+        {"commit": "abc", "updates_done": None, "num_timesteps": 4097, "seed": 1}
+        | {"condition": "T1", "score": pytest.approx(0.05)},
+    ]
+
+
+def test_scores_refuse_a_cell_part_finished(tmp_path: Path):
+    done = RunDir(scored_run(tmp_path, "ppo", 0, {"clean": [1.0]}))
+    other = RunDir(scored_run(tmp_path, "ppo", 1, {"clean": [1.0]}))
+    (other.path / "evaluation.json").unlink()
+    with pytest.raises(ValueError, match="some of the runs are finished and others are not"):
+        rot.scores_at("abc", [done, other])
+
+
+def test_the_summary_is_the_agents_median_per_step_in_the_conditions_order():
+    scores = pd.DataFrame(
+        [
+            {"commit": c, "num_timesteps": n, "seed": s, "condition": cond, "score": v}
+            for c, n, values in (("b", 200, (0.1, 0.5, 0.9)), ("a", 100, (0.0, 0.2, 0.3)))
+            for cond, shift in (("clean", 0.0), ("T1", -0.1))
+            for s, v in enumerate(np.add(values, shift))
+        ]
+    )
+    summary = rot.summary_of(scores, ENV, "ppo")
+    assert list(summary.columns[:2]) == ["num_timesteps", "commit"]
+    assert summary[["num_timesteps", "commit", "condition"]].values.tolist() == [
+        [100, "a", "clean"],
+        [100, "a", "T1"],
+        [200, "b", "clean"],
+        [200, "b", "T1"],
+    ]
+    np.testing.assert_allclose(summary["median"], [0.2, 0.1, 0.5, 0.4])
+    assert (summary["n_agents"] == 3).all()
+    assert (summary["median_low"] <= summary["median"]).all()
+    assert (summary["median"] <= summary["median_high"]).all()
+
+
+def git(repo: Path, *args: str) -> str:
+    done = subprocess.run(["git", *args], cwd=repo, check=True, capture_output=True, text=True)
+    return done.stdout.strip()
+
+
+def test_the_runs_at_a_commit_are_the_methods_run_files_as_committed(tmp_path, monkeypatch):
+    repo = tmp_path / "repo"
+    folder = repo / "results" / "table"
+    for method, seed in (("ppo", 10), ("ppo", 2), ("lr_ppo_ku", 0)):
+        path = scored_run(folder, method, seed, {"clean": [float(seed)]})
+        (path / "model.zip").write_bytes(b"not taken")
+    git(repo, "init", "-q")
+    git(repo, "add", ".")
+    git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "runs")
+    commit = git(repo, "rev-parse", "HEAD")
+    # the committed state is read, not the working tree
+    atomic_write_yaml(folder / run_name("ppo", ENV, 2) / "config.yaml", {"changed": True})
+    monkeypatch.chdir(repo)
+
+    runs = rot.runs_at(commit, "results/table", "ppo", tmp_path / "scratch")
+
+    # in seed order (the names sort s10 before s2), only the method's runs
+    assert [run.read_config()["seed"] for run in runs] == [2, 10]
+    assert all(run.path.is_relative_to(tmp_path / "scratch") for run in runs)
+    # the files scoring needs (RUN_FILES), not the model or the markers
+    assert sorted(p.name for p in runs[0].path.iterdir()) == [
+        "config.yaml",
+        "evaluation.json",
+        "training_state.json",
+    ]
+    assert rot.env_of(commit, "results/table", "ppo") == ENV
+    with pytest.raises(ValueError, match="holds no run of 'sa_ppo_k1'"):
+        rot.runs_at(commit, "results/table", "sa_ppo_k1", tmp_path / "scratch")
