@@ -8,6 +8,7 @@ import json
 import subprocess
 from pathlib import Path
 
+import first_difference
 import numpy as np
 import pandas as pd
 import plot_agent_returns
@@ -72,6 +73,61 @@ def test_the_logs_of_a_method_are_its_finished_runs_with_a_log(tmp_path: Path):
     for config, log in found:
         pd.testing.assert_frame_equal(log, logs[config["seed"]])
     assert training_log_at.method_logs([str(tmp_path)], "lr_ppo_ku", in_training=False) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# first_difference.py
+# ----------------------------------------------------------------------------------------------
+def text_log(rows: list[dict[str, str]]) -> pd.DataFrame:
+    return pd.DataFrame(rows, dtype=str)
+
+
+def logged(update: int, loss: str, value: str, fps: str = "100") -> dict[str, str]:
+    return {
+        "time/iterations": str(update),
+        "time/total_timesteps": str(2048 * update),
+        "time/fps": fps,
+        "train/loss": loss,
+        "train/value_loss": value,
+    }
+
+
+def test_the_first_differing_row_is_found_in_the_shared_rows_with_its_columns():
+    a = text_log([logged(1, "0.5", "1.0"), logged(2, "0.25", "2.0"), logged(3, "0.1", "3.0")])
+    same = text_log([logged(1, "0.5", "1.0"), logged(2, "0.25", "2.0")])  # shorter, equal
+    columns = ["train/loss", "train/value_loss"]
+    assert first_difference.first_differing_row(a, same, columns) is None
+    # equal as numbers, not as text: "equal" is to the bit of the logged repr
+    other = text_log([logged(1, "0.5", "1.0"), logged(2, "0.250", "2.5"), logged(3, "9", "9")])
+    assert first_difference.first_differing_row(a, other, columns) == (1, columns)
+    assert first_difference.first_differing_row(a, other, ["train/value_loss"]) == (
+        1,
+        ["train/value_loss"],
+    )
+
+
+def test_compare_pairs_runs_by_seed_and_leaves_out_wall_clock_and_ignored_columns():
+    a = {
+        (ENV, 0): text_log([logged(1, "0.5", "1.0", fps="90"), logged(2, "0.2", "2.0")]),
+        (ENV, 1): text_log([logged(1, "0.5", "1.0"), logged(2, "0.2", "2.0")]),
+        (ENV, 5): text_log([logged(1, "0.5", "1.0")]),  # only on one side: not compared
+    }
+    b = {
+        (ENV, 0): text_log([logged(1, "0.5", "1.0", fps="120"), logged(2, "0.2", "2.0")]),
+        (ENV, 1): text_log([logged(1, "0.5", "1.0"), logged(2, "0.3", "2.5")]),
+    }
+
+    table = first_difference.compare(a, b, show=1)
+
+    assert table.values.tolist() == [
+        # seed 0 differs only in time/fps, a wall-clock column
+        [ENV, 0, 2, 2, "", "", "none"],
+        [ENV, 1, 2, 1, "2", "4096", "train/loss 0.2 vs 0.3; and 1 more"],
+    ]
+    ignored = first_difference.compare(a, b, show=2, ignore=frozenset({"train/loss"}))
+    assert ignored["differs"].tolist() == ["none", "train/value_loss 2.0 vs 2.5"]
+    with pytest.raises(SystemExit, match="share no"):
+        first_difference.compare({(ENV, 5): a[(ENV, 5)]}, b, show=1)
 
 
 # ----------------------------------------------------------------------------------------------
