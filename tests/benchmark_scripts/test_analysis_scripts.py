@@ -1,6 +1,8 @@
-"""The analysis scripts behind statements and plots in results/README.md: reading committed runs'
-training logs, scoring a cell from its committed checkpoints, and the plots of both. They read
-data the project commits, so a silent mistake here is a wrong published number."""
+"""The analysis scripts behind statements and plots in results/README.md: training_log_at,
+first_difference, plot_agent_returns, plot_over_training, robustness_over_training,
+episode_outcomes, learning_onsets, lambda_summary and run_times. They read the data the project
+commits (training logs, checkpoints, evaluations, markers), so a silent mistake in one is a
+wrong published number."""
 
 from __future__ import annotations
 
@@ -8,13 +10,17 @@ import json
 import subprocess
 from pathlib import Path
 
+import episode_outcomes
 import first_difference
+import lambda_summary
+import learning_onsets
 import numpy as np
 import pandas as pd
 import plot_agent_returns
 import plot_over_training
 import pytest
 import robustness_over_training as rot
+import run_times
 import training_log_at
 
 from lrpg.experiments.config import resolve_run_config
@@ -367,3 +373,81 @@ def test_the_runs_at_a_commit_are_the_methods_run_files_as_committed(tmp_path, m
     assert rot.env_of(commit, "results/table", "ppo") == ENV
     with pytest.raises(ValueError, match="holds no run of 'sa_ppo_k1'"):
         rot.runs_at(commit, "results/table", "sa_ppo_k1", tmp_path / "scratch")
+
+
+# ----------------------------------------------------------------------------------------------
+# episode_outcomes.py, learning_onsets.py, lambda_summary.py, run_times.py
+# ----------------------------------------------------------------------------------------------
+def test_episodes_end_at_the_goal_by_timeout_or_early():
+    limit = episode_outcomes.max_steps(ENV)
+    assert limit == 4 * 6**2  # MiniGrid's 4 x size^2
+    episodes = pd.DataFrame(
+        {
+            "env_id": ENV,
+            "method": "ppo",
+            "condition": ["clean"] * 4 + ["T1"],
+            # a goal on the last step is a goal; no reward at the limit is a timeout
+            "return": [0.9, 0.05, 0.0, 0.0, 0.0],
+            "length": [10, limit, limit, 3, limit],
+        }
+    )
+    shares = episode_outcomes.outcomes(episodes)
+    assert shares.loc[(ENV, "ppo", "clean")].to_dict() == {
+        "goal": 0.5,
+        "timeout": 0.25,
+        "early_end": 0.25,
+        "episodes": 4,
+    }
+    assert shares.loc[(ENV, "ppo", "T1"), "timeout"] == 1.0
+
+
+def test_an_agents_onset_is_its_first_step_above_the_threshold_with_peak_and_final():
+    curves = pd.DataFrame(
+        {
+            "env_id": ENV,
+            "method": "ppo",
+            "seed": [0, 0, 0, 0, 1, 1],
+            "timesteps": [400, 100, 200, 300, 100, 200],  # out of order: sorted by step
+            "return": [0.2, 0.1, 0.6, 0.9, 0.3, 0.4],
+        }
+    )
+    table = learning_onsets.onsets(curves, above=0.5)
+    assert table.loc[(ENV, "ppo", 0)].to_dict() == {
+        "first step above 0.5": 200,
+        "peak training return": 0.9,
+        "peak step": 300,
+        "final training return": 0.2,
+    }
+    assert np.isnan(table.loc[(ENV, "ppo", 1), "first step above 0.5"])  # never above
+    assert table.loc[(ENV, "ppo", 1), "final training return"] == 0.4
+
+
+def test_lambda_summary_is_the_median_of_each_agents_largest_and_last_lambda(
+    tmp_path: Path, monkeypatch, capsys
+):
+    for seed, lam in enumerate(([0.0, 2.0, 1.0], [0.0, 4.0, 3.0], [1.0, 6.0, 0.5])):
+        run = tmp_path / run_name("lr_ppo_ku", ENV, seed)
+        run.mkdir()
+        pd.DataFrame({"train/lambda": lam}).to_csv(run / PROGRESS_FILE, index=False)
+    plain = tmp_path / run_name("ppo", ENV, 0)
+    plain.mkdir()
+    pd.DataFrame({"train/loss": [1.0]}).to_csv(plain / PROGRESS_FILE, index=False)
+    monkeypatch.setattr("sys.argv", ["lambda_summary.py", str(tmp_path)])
+
+    assert lambda_summary.main() == 0
+
+    # largest 2, 4, 6 (median 4); last 1, 3, 0.5 (median 1); ppo logs no lambda: not listed
+    assert capsys.readouterr().out == (
+        f"{tmp_path} lr_ppo_ku: 3 agents, median largest lambda 4, median last 1\n"
+    )
+
+
+def test_a_runs_machines_are_named_piece_by_piece_from_its_trained_marker():
+    cpu = {"cpu": "EPYC"}
+    pieces = [{"from_step": 0, "machine": cpu}, {"from_step": 2048, "machine": {"cpu": "Xeon"}}]
+    assert run_times.machines({"trained_on": pieces}) == "EPYC from step 0, Xeon from step 2048"
+    # markers written before trained_on was recorded: the last machine, and unknown before it
+    assert run_times.machines({"machine": cpu}) == "EPYC from step 0"
+    assert run_times.machines({"machine": cpu, "resumed_at": 4096}) == (
+        "unknown from step 0, EPYC from step 4096"
+    )
