@@ -1,8 +1,8 @@
-"""The analysis scripts behind statements and plots in results/README.md: training_log_at,
-first_difference, plot_agent_returns, plot_over_training, robustness_over_training,
-episode_outcomes, learning_onsets, lambda_summary and run_times. They read the data the project
-commits (training logs, checkpoints, evaluations, markers), so a silent mistake in one is a
-wrong published number."""
+"""The analysis scripts behind statements, tables and plots in results/README.md:
+training_log_at, first_difference, plot_agent_returns, plot_over_training,
+robustness_over_training, scores_by_checkpoint, episode_outcomes, learning_onsets,
+lambda_summary and run_times. They read the data the project commits (training logs,
+checkpoints, evaluations, markers), so a silent mistake in one is a wrong published number."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ import plot_over_training
 import pytest
 import robustness_over_training as rot
 import run_times
+import scores_by_checkpoint
 import training_log_at
 
 from lrpg.experiments.config import resolve_run_config
@@ -373,6 +374,34 @@ def test_the_runs_at_a_commit_are_the_methods_run_files_as_committed(tmp_path, m
     assert rot.env_of(commit, "results/table", "ppo") == ENV
     with pytest.raises(ValueError, match="holds no run of 'sa_ppo_k1'"):
         rot.runs_at(commit, "results/table", "sa_ppo_k1", tmp_path / "scratch")
+
+
+def test_scores_by_checkpoint_are_agents_by_updates_in_step_order_with_the_median():
+    rows = [
+        # updates 900 and 1000 head their columns; a finished run has no update: its step does
+        (None, 6_000_000, seed, condition, score)
+        for seed, score in ((0, 0.9), (1, 0.5), (2, 0.1))
+        for condition in ("clean", "T1")
+    ]
+    rows += [(1000, 2_048_000, seed, "clean", 0.2 * seed) for seed in (2, 0, 1)]
+    rows += [(900, 1_843_200, seed, "clean", 0.95) for seed in (0, 1, 2)]
+    scores = pd.DataFrame(rows, columns=rot.SCORE_COLUMNS[1:]).astype({"updates_done": "Int64"})
+
+    table = scores_by_checkpoint.scores_by_checkpoint(scores, "clean")
+
+    # 900 before 1000 by step, though "1000" sorts first as text
+    assert list(table.columns) == ["900", "1000", "step 6000000"]
+    assert list(table.index) == ["s0", "s1", "s2", "median"]
+    np.testing.assert_allclose(table["1000"], [0.0, 0.2, 0.4, 0.2])
+    np.testing.assert_allclose(table.loc["median"], [0.95, 0.2, 0.5])
+    assert scores_by_checkpoint.markdown(table.iloc[[0, -1]], "agent").splitlines() == [
+        "| agent | 900 | 1000 | step 6000000 |",
+        "|---|---|---|---|",
+        "| s0 | 0.95 | 0.00 | 0.90 |",
+        "| median | 0.95 | 0.20 | 0.50 |",
+    ]
+    with pytest.raises(ValueError, match=r"no scores under 'T2'; there are \['clean', 'T1'\]"):
+        scores_by_checkpoint.scores_by_checkpoint(scores, "T2")
 
 
 # ----------------------------------------------------------------------------------------------
