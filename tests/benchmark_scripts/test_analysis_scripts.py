@@ -1,8 +1,9 @@
-"""The analysis scripts behind statements, tables and plots in results/README.md:
-training_log_at, first_difference, plot_agent_returns, plot_over_training,
+"""The analysis scripts behind statements, tables and plots in results/README.md and
+docs/results.md: training_log_at, first_difference, plot_agent_returns, plot_over_training,
 robustness_over_training, scores_by_checkpoint, episode_outcomes, learning_onsets,
-lambda_summary and run_times. They read the data the project commits (training logs,
-checkpoints, evaluations, markers), so a silent mistake in one is a wrong published number."""
+lambda_summary, run_times and paper_differences. They read the data the project commits
+(training logs, checkpoints, evaluations, markers), so a silent mistake in one is a wrong
+published number."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import lambda_summary
 import learning_onsets
 import numpy as np
 import pandas as pd
+import paper_differences
 import plot_agent_returns
 import plot_over_training
 import pytest
@@ -480,3 +482,8 @@ def test_a_runs_machines_are_named_piece_by_piece_from_its_trained_marker():
     assert run_times.machines({"machine": cpu, "resumed_at": 4096}) == (
         "unknown from step 0, EPYC from step 4096"
     )
+
+
+def test_a_difference_from_the_paper_is_binned_by_its_size_either_side():
+    bins = [paper_differences.size_of(d) for d in (0.0, -0.05, 0.05, 0.07, -0.1, 0.1001, -0.5)]
+    assert bins == ["<= 0.05", "<= 0.05", "<= 0.05", "0.05-0.1", "0.05-0.1", "> 0.1", "> 0.1"]
