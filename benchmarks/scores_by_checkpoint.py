@@ -24,7 +24,8 @@ def scores_by_checkpoint(scores: pd.DataFrame, condition: str) -> pd.DataFrame:
     """Agents (``s<seed>``) by checkpoints (in step order) under ``condition``, and a last row,
     ``median``, of the median over the agents at each.
 
-    :raises ValueError: naming the conditions ``scores`` has, when ``condition`` is not one.
+    :raises ValueError: naming the conditions ``scores`` has, when ``condition`` is not one;
+        naming the commits, when one checkpoint was scored at two.
     """
     if condition not in set(scores["condition"]):
         raise ValueError(
@@ -36,6 +37,13 @@ def scores_by_checkpoint(scores: pd.DataFrame, condition: str) -> pd.DataFrame:
         .astype("string")
         .fillna("step " + chosen["num_timesteps"].astype(str))
     )
+    twice = chosen.assign(checkpoint=heading).groupby("checkpoint")["commit"].unique()
+    twice = twice[twice.map(len) > 1]
+    if len(twice):
+        raise ValueError(
+            f"checkpoint {twice.index[0]} was scored at more than one commit "
+            f"({', '.join(twice.iloc[0])}): keep one in scores.csv"
+        )
     table = chosen.assign(checkpoint=heading).pivot(
         index="seed", columns="checkpoint", values="score"
     )

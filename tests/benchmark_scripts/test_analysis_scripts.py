@@ -388,6 +388,7 @@ def test_scores_by_checkpoint_are_agents_by_updates_in_step_order_with_the_media
     rows += [(1000, 2_048_000, seed, "clean", 0.2 * seed) for seed in (2, 0, 1)]
     rows += [(900, 1_843_200, seed, "clean", 0.95) for seed in (0, 1, 2)]
     scores = pd.DataFrame(rows, columns=rot.SCORE_COLUMNS[1:]).astype({"updates_done": "Int64"})
+    scores.insert(0, "commit", scores["updates_done"].astype("string").fillna("done"))
 
     table = scores_by_checkpoint.scores_by_checkpoint(scores, "clean")
 
@@ -404,6 +405,10 @@ def test_scores_by_checkpoint_are_agents_by_updates_in_step_order_with_the_media
     ]
     with pytest.raises(ValueError, match=r"no scores under 'T2'; there are \['clean', 'T1'\]"):
         scores_by_checkpoint.scores_by_checkpoint(scores, "T2")
+    # the same checkpoint at two commits (a watcher's commit and a stop's) would be two columns
+    again = scores[scores["updates_done"] == 900].assign(commit="other")
+    with pytest.raises(ValueError, match="checkpoint 900 was scored at more than one commit"):
+        scores_by_checkpoint.scores_by_checkpoint(pd.concat([scores, again]), "clean")
 
 
 # ----------------------------------------------------------------------------------------------
