@@ -37,16 +37,15 @@ def scores_by_checkpoint(scores: pd.DataFrame, condition: str) -> pd.DataFrame:
         .astype("string")
         .fillna("step " + chosen["num_timesteps"].astype(str))
     )
-    twice = chosen.assign(checkpoint=heading).groupby("checkpoint")["commit"].unique()
+    chosen = chosen.assign(checkpoint=heading)
+    twice = chosen.groupby("checkpoint")["commit"].unique()
     twice = twice[twice.map(len) > 1]
     if len(twice):
         raise ValueError(
             f"checkpoint {twice.index[0]} was scored at more than one commit "
             f"({', '.join(twice.iloc[0])}): keep one in scores.csv"
         )
-    table = chosen.assign(checkpoint=heading).pivot(
-        index="seed", columns="checkpoint", values="score"
-    )
+    table = chosen.pivot(index="seed", columns="checkpoint", values="score")
     table = table[list(dict.fromkeys(heading))]  # step order, not the headings' text order
     table.index = [f"s{seed}" for seed in table.index]
     table.loc["median"] = table.median()

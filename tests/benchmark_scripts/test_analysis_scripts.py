@@ -36,11 +36,21 @@ STEP = training_log_at.STEP_COLUMN
 RETURN = plot_agent_returns.RETURN_COLUMN
 
 
-def finished_run(sweep: Path, method: str, seed: int, log: pd.DataFrame | None = None) -> Path:
-    """A finished run of ``method`` with a clean score of ``seed / 10`` and, given, ``log`` as
-    its ``progress.csv``."""
-    config = resolve_run_config(method, ENV, seed, "quick", ["protocol.conditions=[clean]"])
-    path = write_finished_run(sweep, run_name(method, ENV, seed), config, {"clean": [seed / 10]})
+def finished_run(
+    sweep: Path,
+    method: str,
+    seed: int,
+    log: pd.DataFrame | None = None,
+    returns: dict[str, list[float]] | None = None,
+) -> Path:
+    """A finished run of ``method`` with ``returns`` per condition (default: a clean score of
+    ``seed / 10``), a training state of ``4096 + seed`` steps and, given, ``log`` as its
+    ``progress.csv``."""
+    returns = returns or {"clean": [seed / 10]}
+    conditions = "protocol.conditions=[" + ",".join(returns) + "]"
+    config = resolve_run_config(method, ENV, seed, "quick", [conditions])
+    path = write_finished_run(sweep, run_name(method, ENV, seed), config, returns)
+    (path / "training_state.json").write_text(json.dumps({"num_timesteps": 4096 + seed}))
     if log is not None:
         log.to_csv(path / PROGRESS_FILE, index=False)
     return path
@@ -285,19 +295,10 @@ def test_marks_are_read_as_step_and_label_pairs():
 # ----------------------------------------------------------------------------------------------
 # robustness_over_training.py
 # ----------------------------------------------------------------------------------------------
-def scored_run(sweep: Path, method: str, seed: int, returns: dict[str, list[float]]) -> Path:
-    """A finished run with ``returns`` per condition and its training state's step count."""
-    conditions = "protocol.conditions=[" + ",".join(returns) + "]"
-    config = resolve_run_config(method, ENV, seed, "quick", [conditions])
-    path = write_finished_run(sweep, run_name(method, ENV, seed), config, returns)
-    (path / "training_state.json").write_text(json.dumps({"num_timesteps": 4096 + seed}))
-    return path
-
-
 def test_a_finished_runs_scores_are_its_mean_return_per_condition(tmp_path: Path):
     runs = [
-        RunDir(scored_run(tmp_path, "ppo", 0, {"clean": [1.0, 0.0], "T1": [0.5, 0.5]})),
-        RunDir(scored_run(tmp_path, "ppo", 1, {"clean": [0.25, 0.75], "T1": [0.0, 0.1]})),
+        RunDir(finished_run(tmp_path, "ppo", 0, returns={"clean": [1.0, 0.0], "T1": [0.5, 0.5]})),
+        RunDir(finished_run(tmp_path, "ppo", 1, returns={"clean": [0.25, 0.75], "T1": [0.0, 0.1]})),
     ]
     rows = pd.DataFrame(rot.scores_at("abc", runs))
     assert rows.to_dict("records") == [
@@ -313,8 +314,8 @@ def test_a_finished_runs_scores_are_its_mean_return_per_condition(tmp_path: Path
 
 
 def test_scores_refuse_a_cell_part_finished(tmp_path: Path):
-    done = RunDir(scored_run(tmp_path, "ppo", 0, {"clean": [1.0]}))
-    other = RunDir(scored_run(tmp_path, "ppo", 1, {"clean": [1.0]}))
+    done = RunDir(finished_run(tmp_path, "ppo", 0, returns={"clean": [1.0]}))
+    other = RunDir(finished_run(tmp_path, "ppo", 1, returns={"clean": [1.0]}))
     (other.path / "evaluation.json").unlink()
     with pytest.raises(ValueError, match="some of the runs are finished and others are not"):
         rot.scores_at("abc", [done, other])
@@ -352,7 +353,7 @@ def test_the_runs_at_a_commit_are_the_methods_run_files_as_committed(tmp_path, m
     repo = tmp_path / "repo"
     folder = repo / "results" / "table"
     for method, seed in (("ppo", 10), ("ppo", 2), ("lr_ppo_ku", 0)):
-        path = scored_run(folder, method, seed, {"clean": [float(seed)]})
+        path = finished_run(folder, method, seed, returns={"clean": [float(seed)]})
         (path / "model.zip").write_bytes(b"not taken")
     git(repo, "init", "-q")
     git(repo, "add", ".")
