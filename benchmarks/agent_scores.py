@@ -8,16 +8,24 @@ from __future__ import annotations
 
 import argparse
 
+import pandas as pd
+
 from lrpg.experiments.report.loading import find_runs, load_episodes
+
+
+def agent_scores(sweeps: list[str]) -> pd.DataFrame:
+    """Each agent's mean episode return, a row per (env_id, method, seed), a column per
+    condition."""
+    episodes = load_episodes(find_runs(sweeps))
+    means = episodes.groupby(["env_id", "method", "seed", "condition"])["return"].mean()
+    return means.unstack("condition")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("sweeps", nargs="+")
     args = parser.parse_args()
-    episodes = load_episodes(find_runs(args.sweeps))
-    means = episodes.groupby(["env_id", "method", "seed", "condition"])["return"].mean()
-    print(means.unstack("condition").round(2).to_string())
+    print(agent_scores(args.sweeps).round(2).to_string())
     return 0
 
 

@@ -24,9 +24,17 @@ from pathlib import Path
 import torch
 
 
-def _policy(run: Path) -> dict[str, torch.Tensor]:
+def policy_tensors(run: Path) -> dict[str, torch.Tensor]:
+    """The tensors of ``policy.pth`` in the run's ``model.zip``, by name."""
     with zipfile.ZipFile(run / "model.zip") as archive:
         return torch.load(io.BytesIO(archive.read("policy.pth")), weights_only=True)
+
+
+def equal_to_the_bit(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    """Whether ``a`` and ``b`` hold the same tensor names with equal values, dtypes and shapes."""
+    return a.keys() == b.keys() and all(
+        a[k].dtype == b[k].dtype and torch.equal(a[k], b[k]) for k in a
+    )
 
 
 def main() -> int:
@@ -34,8 +42,8 @@ def main() -> int:
     parser.add_argument("run_a", type=Path)
     parser.add_argument("run_b", type=Path)
     args = parser.parse_args()
-    a, b = _policy(args.run_a), _policy(args.run_b)
-    same = a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    a, b = policy_tensors(args.run_a), policy_tensors(args.run_b)
+    same = equal_to_the_bit(a, b)
     print(f"{len(a)} tensors; equal to the bit: {same}")
     return 0 if same else 1
 

@@ -1,7 +1,8 @@
 """The analysis scripts behind statements, tables and plots in results/README.md and
 docs/results.md: training_log_at, first_difference, plot_agent_returns, plot_over_training,
 robustness_over_training, scores_by_checkpoint, episode_outcomes, learning_onsets,
-lambda_summary, run_times and paper_differences. They read the data the project commits
+lambda_summary, run_times, paper_differences, agent_scores, compare_weights and
+action_probabilities. They read the data the project commits
 (training logs, checkpoints, evaluations, markers), so a silent mistake in one is a wrong
 published number."""
 
@@ -11,6 +12,9 @@ import json
 import subprocess
 from pathlib import Path
 
+import action_probabilities
+import agent_scores
+import compare_weights
 import episode_outcomes
 import first_difference
 import lambda_summary
@@ -24,11 +28,14 @@ import pytest
 import robustness_over_training as rot
 import run_times
 import scores_by_checkpoint
+import torch
 import training_log_at
 
+from lrpg.envs import make_vec_env
 from lrpg.experiments.config import resolve_run_config
 from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_write_yaml
 from lrpg.experiments.runner import run_name
+from lrpg.experiments.train import build_model
 from run_fixtures import write_finished_run
 
 ENV = "MiniGrid-LavaGapS6-v0"
@@ -493,3 +500,64 @@ def test_a_runs_machines_are_named_piece_by_piece_from_its_trained_marker():
 def test_a_difference_from_the_paper_is_binned_by_its_size_either_side():
     bins = [paper_differences.size_of(d) for d in (0.0, -0.05, 0.05, 0.07, -0.1, 0.1001, -0.5)]
     assert bins == ["<= 0.05", "<= 0.05", "<= 0.05", "0.05-0.1", "0.05-0.1", "> 0.1", "> 0.1"]
+
+
+# ----------------------------------------------------------------------------------------------
+# agent_scores.py, compare_weights.py, action_probabilities.py
+# ----------------------------------------------------------------------------------------------
+def test_agent_scores_are_each_agents_mean_return_per_condition(tmp_path: Path):
+    finished_run(tmp_path, "ppo", 0, returns={"clean": [1.0, 0.0], "T1": [0.5, 0.25]})
+    finished_run(tmp_path, "ppo", 1, returns={"clean": [0.75, 0.75], "T1": [0.0, 0.5]})
+    finished_run(tmp_path, "lr_ppo_ku", 0, returns={"clean": [0.25, 0.5], "T1": [1.0, 1.0]})
+
+    scores = agent_scores.agent_scores([str(tmp_path)])
+
+    assert scores.loc[(ENV, "ppo", 0)].to_dict() == {"T1": 0.375, "clean": 0.5}
+    assert scores.loc[(ENV, "ppo", 1)].to_dict() == {"T1": 0.25, "clean": 0.75}
+    assert scores.loc[(ENV, "lr_ppo_ku", 0)].to_dict() == {"T1": 1.0, "clean": 0.375}
+    assert len(scores) == 3
+
+
+def policy_run(sweep: Path, seed: int, action_probabilities: list[float]) -> Path:
+    """A finished PPO run whose policy picks each action with ``action_probabilities`` in every
+    state (its action head's weights zeroed, its biases their logarithms), saved by SB3."""
+    path = finished_run(sweep, "ppo", seed)
+    env = make_vec_env(ENV, n_envs=1, seed=seed)
+    model = build_model(resolve_run_config("ppo", ENV, seed, "quick"), env)
+    env.close()
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.copy_(torch.tensor(action_probabilities).log())
+    model.save(path / "model.zip")
+    return path
+
+
+def test_weights_are_equal_to_the_bit_or_not(tmp_path: Path):
+    a = policy_run(tmp_path / "a", 0, [1 / 7] * 7)
+    b = policy_run(tmp_path / "b", 0, [1 / 7] * 7)
+    other_seed = policy_run(tmp_path / "c", 1, [1 / 7] * 7)
+    tensors = compare_weights.policy_tensors(a)
+
+    assert compare_weights.equal_to_the_bit(tensors, compare_weights.policy_tensors(b))
+    assert not compare_weights.equal_to_the_bit(tensors, compare_weights.policy_tensors(other_seed))
+    # one value one float32 step away
+    nudged = {k: v.clone() for k, v in tensors.items()}
+    bias = nudged["action_net.bias"]
+    bias[0] = torch.nextafter(bias[0], torch.tensor(1.0))
+    assert not compare_weights.equal_to_the_bit(tensors, nudged)
+    # the same values in another dtype, or a tensor missing, are not the same policy
+    assert not compare_weights.equal_to_the_bit(
+        tensors, {k: v.double() if k == "action_net.bias" else v for k, v in tensors.items()}
+    )
+    assert not compare_weights.equal_to_the_bit(
+        tensors, {k: v for k, v in tensors.items() if k != "action_net.bias"}
+    )
+
+
+def test_the_mean_action_probabilities_are_the_policys_over_its_own_rollout(tmp_path: Path):
+    probabilities = [0.4, 0.3, 0.1, 0.1, 0.05, 0.03, 0.02]  # MiniGrid's seven actions
+    run = RunDir(policy_run(tmp_path, 0, probabilities))
+
+    got = action_probabilities.mean_action_probabilities(run, steps=5)
+
+    np.testing.assert_allclose(got, probabilities, rtol=1e-6)
