@@ -141,6 +141,9 @@ def test_a_trained_run_s_log_is_its_progress_csv_whatever_its_trainer(tmp_path):
     run.file(TRAINED_MARKER).write_text("{}")
     assert run.state == "trained"
     assert jax_trainer.training_log_csv(run) == log
+    run.file("progress.csv").unlink()
+    with pytest.raises(ValueError, match=r"run is trained but has no progress.csv"):
+        jax_trainer.training_log_csv(run)
 
 
 @pytest.mark.slow

@@ -302,10 +302,14 @@ def training_log_csv(run: RunDir) -> str | None:
     benchmark scripts that read learning curves of cells still in training
     (``benchmarks/training_log_at.py``, ``benchmarks/first_difference.py``).
 
-    :raises ValueError: as :func:`checkpoint_progress_csv` does, for a run in training.
+    :raises ValueError: for a trained run without ``progress.csv``, and as
+        :func:`checkpoint_progress_csv` does for a run in training.
     """
     if run.state in ("trained", "done"):
-        return run.file(PROGRESS_FILE).read_text()
+        log = run.file(PROGRESS_FILE)
+        if not log.is_file():
+            raise ValueError(f"{run.path} is trained but has no {PROGRESS_FILE}: no training log")
+        return log.read_text()
     return checkpoint_progress_csv(run)
 
 
