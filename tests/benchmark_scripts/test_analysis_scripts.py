@@ -2,9 +2,8 @@
 docs/results.md: training_log_at, first_difference, plot_agent_returns, plot_over_training,
 robustness_over_training, scores_by_checkpoint, episode_outcomes, learning_onsets,
 lambda_summary, run_times, paper_differences, agent_scores, compare_weights and
-action_probabilities. They read the data the project commits
-(training logs, checkpoints, evaluations, markers), so a silent mistake in one is a wrong
-published number."""
+action_probabilities. They read the data the project commits (training logs, checkpoints,
+evaluations, markers), so a silent mistake in one is a wrong published number."""
 
 from __future__ import annotations
 
@@ -33,6 +32,7 @@ import training_log_at
 
 from lrpg.envs import make_vec_env
 from lrpg.experiments.config import resolve_run_config
+from lrpg.experiments.run_config import as_run_config
 from lrpg.experiments.rundir import PROGRESS_FILE, RunDir, atomic_write_yaml
 from lrpg.experiments.runner import run_name
 from lrpg.experiments.train import build_model
@@ -523,7 +523,7 @@ def policy_run(sweep: Path, seed: int, action_probabilities: list[float]) -> Pat
     state (its action head's weights zeroed, its biases their logarithms), saved by SB3."""
     path = finished_run(sweep, "ppo", seed)
     env = make_vec_env(ENV, n_envs=1, seed=seed)
-    model = build_model(resolve_run_config("ppo", ENV, seed, "quick"), env)
+    model = build_model(as_run_config(RunDir(path).read_config()), env)  # the run's own config
     env.close()
     with torch.no_grad():
         model.policy.action_net.weight.zero_()
