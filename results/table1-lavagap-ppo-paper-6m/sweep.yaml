@@ -5,6 +5,7 @@ methods:
 - lr_ppo_ku
 - lr_ppo_kg
 - sa_ppo_k0.1
+- sa_ppo_k2
 overrides:
 - trainer=jax
 preset: paper
