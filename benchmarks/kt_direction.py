@@ -36,19 +36,24 @@ def k_t_on_fixed_batch(model: PPO) -> float:
         return KT(UniformNoise(BOUND)).loss(model.policy, cells, generator=generator).value
 
 
-def run(method: str, seed: int, steps: int) -> dict[str, float]:
+def corridor_model(method: str, seed: int) -> PPO:
+    """The untrained model of ``method``: ``"vanilla"`` (PPO) or LR-PPO with that K_T
+    ``gradient`` (``"clean"`` or ``"disturbed"``), on 8 corridor environments."""
     env = make_vec_env(LavaCorridor, n_envs=8, seed=seed)
     if method == "vanilla":
-        model = PPO("MlpPolicy", env, seed=seed, device="cpu", **SETTINGS)
-    else:
-        model = LRPPO(
-            "MlpPolicy",
-            env,
-            seed=seed,
-            device="cpu",
-            robustness=KT(UniformNoise(BOUND), gradient=method),
-            **SETTINGS,
-        )
+        return PPO("MlpPolicy", env, seed=seed, device="cpu", **SETTINGS)
+    return LRPPO(
+        "MlpPolicy",
+        env,
+        seed=seed,
+        device="cpu",
+        robustness=KT(UniformNoise(BOUND), gradient=method),
+        **SETTINGS,
+    )
+
+
+def run(method: str, seed: int, steps: int) -> dict[str, float]:
+    model = corridor_model(method, seed)
     model.learn(steps)
     clean = evaluate(model, LavaCorridor(), n_episodes=1, seed=0).mean
     noisy = evaluate(model, LavaCorridor, UniformNoise(BOUND), n_episodes=200, seed=0).mean

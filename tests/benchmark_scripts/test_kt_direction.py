@@ -8,27 +8,18 @@ import math
 
 import pytest
 import torch as th
-from kt_direction import SETTINGS, k_t_on_fixed_batch, run
-from stable_baselines3 import PPO
-from stable_baselines3.common.env_util import make_vec_env
-
-from lrpg.toy_envs import LavaCorridor
-
-
-def corridor_ppo(seed: int = 0) -> PPO:
-    env = make_vec_env(LavaCorridor, n_envs=8, seed=seed)  # as the script trains it
-    return PPO("MlpPolicy", env, seed=seed, device="cpu", **SETTINGS)
+from kt_direction import corridor_model, k_t_on_fixed_batch, run
 
 
 def test_k_t_of_a_policy_that_ignores_its_observation_is_zero():
-    model = corridor_ppo()
+    model = corridor_model("vanilla", seed=0)
     with th.no_grad():
         model.policy.action_net.weight.zero_()
     assert k_t_on_fixed_batch(model) == pytest.approx(0.0, abs=1e-7)
 
 
 def test_k_t_on_the_fixed_batch_is_positive_and_the_same_every_time():
-    model = corridor_ppo()
+    model = corridor_model("vanilla", seed=0)
     first = k_t_on_fixed_batch(model)
     assert first > 0.0
     assert k_t_on_fixed_batch(model) == first
