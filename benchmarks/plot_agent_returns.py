@@ -3,15 +3,16 @@ where a median hides what happens to single agents, such as SA-PPO's term taking
 task and leaving another's::
 
     .venv/bin/python benchmarks/plot_agent_returns.py results/table1-lavagap-ppo-paper-6m \\
-        --methods sa_ppo_k1 sa_ppo_k0.1 --in-training --from-step 1800000 \\
+        --methods sa_ppo_k1 sa_ppo_k0.1 --from-step 1800000 \\
         --mark 2000896 "robustness term starts" \\
         --out results/table1-lavagap-ppo-paper-6m-over-training
 
 Writes ``<out>/agent_returns.png``. The values are each run's logged ``rollout/ep_rew_mean``
 (the mean return of its last 100 training episodes, with the training disturbance that the
-method trains under), from ``progress.csv``; ``--in-training`` reads the runs of JAX cells
-still in training instead, from the log their committed ``checkpoint/`` holds. Nothing is
-trained or scored here: the plot is of committed data.
+method trains under), from ``progress.csv`` once the run is trained, and for a JAX run still in
+training from the log its committed ``checkpoint/`` holds, so a finished method and one in
+training can be drawn side by side. Nothing is trained or scored here: the plot is of
+committed data.
 """
 
 from __future__ import annotations
@@ -24,18 +25,21 @@ import pandas as pd
 
 # sibling scripts: benchmarks/ is on sys.path when this file is run as a script
 from plot_over_training import add_mark_argument, draw_marks, marks_of
-from training_log_at import STEP_COLUMN, method_logs
+from training_log_at import FINISHED, IN_TRAINING, STEP_COLUMN, method_logs
 
 from lrpg.experiments.curves import method_label
 from lrpg.experiments.report.plots import save_figure
 
 RETURN_COLUMN = "rollout/ep_rew_mean"
+ANY_STATE = (*FINISHED, "trained", *IN_TRAINING)
+"""Runs evaluated, trained but not yet evaluated, and in training: every run with a log."""
 
 
 def agent_returns(
-    sweeps: Sequence[str], methods: Sequence[str], in_training: bool
+    sweeps: Sequence[str], methods: Sequence[str]
 ) -> dict[str, dict[int, pd.DataFrame]]:
-    """Per method (in the order given) and seed, the run's steps and training returns.
+    """Per method (in the order given) and seed, the run's steps and training returns, from
+    every run with a training log (finished or in training).
 
     :raises ValueError: when a method has no run under ``sweeps`` with a training log, or two
         runs of one method share a seed (give one sweep per environment).
@@ -43,7 +47,7 @@ def agent_returns(
     found: dict[str, dict[int, pd.DataFrame]] = {}
     for method in methods:
         seeds: dict[int, pd.DataFrame] = {}
-        for config, log in method_logs(sweeps, method, in_training):
+        for config, log in method_logs(sweeps, method, ANY_STATE):
             if config["seed"] in seeds:
                 raise ValueError(
                     f"two runs of {method} with seed {config['seed']} under {sweeps}: "
@@ -53,8 +57,7 @@ def agent_returns(
                 log[[STEP_COLUMN, RETURN_COLUMN]].dropna().sort_values(STEP_COLUMN)
             )
         if not seeds:
-            which = "JAX run in training" if in_training else "complete run"
-            raise ValueError(f"no {which} of method {method!r} with a training log under {sweeps}")
+            raise ValueError(f"no run of method {method!r} with a training log under {sweeps}")
         found[method] = seeds
     return found
 
@@ -98,15 +101,10 @@ def main() -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--title", default="training return per agent")
     parser.add_argument("--from-step", type=int, default=0, help="start the x axis here")
-    parser.add_argument(
-        "--in-training",
-        action="store_true",
-        help="read unfinished JAX runs' checkpoints instead of finished runs' progress.csv",
-    )
     add_mark_argument(parser)
     args = parser.parse_args()
     try:
-        returns = agent_returns(args.sweeps, args.methods, args.in_training)
+        returns = agent_returns(args.sweeps, args.methods)
     except ValueError as error:
         raise SystemExit(str(error)) from error
     print(plot(returns, args.out, args.title, args.from_step, marks_of(args)))

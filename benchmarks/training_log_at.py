@@ -47,13 +47,19 @@ def method_runs(
             yield run, config
 
 
+FINISHED = ("done",)
+"""The run states (:attr:`~lrpg.experiments.rundir.RunDir.state`) of finished runs."""
+IN_TRAINING = ("partial",)
+"""The run states of runs still in training (a JAX run's log is in its checkpoint)."""
+
+
 def method_logs(
-    sweeps: Sequence[str], method: str, in_training: bool
+    sweeps: Sequence[str], method: str, states: Sequence[str]
 ) -> list[tuple[dict[str, Any], pd.DataFrame]]:
-    """Each run of ``method`` under ``sweeps`` with a training log, as its config and the log:
-    finished runs (``DONE``), or with ``in_training`` the JAX runs still in training (their
-    checkpoint's log). Also used by ``benchmarks/plot_agent_returns.py``."""
-    states = ("partial",) if in_training else ("done",)
+    """Each run of ``method`` under ``sweeps`` in one of ``states`` with a training log, as its
+    config and the log: a trained run's ``progress.csv``, a JAX run in training its
+    checkpoint's log (:func:`~lrpg.experiments.jax_trainer.training_log_csv`). Also used by
+    ``benchmarks/plot_agent_returns.py``."""
     logs = []
     for run, config in method_runs(sweeps, method, states):
         text = training_log_csv(run)
@@ -90,7 +96,9 @@ def main() -> int:
     )
     args = parser.parse_args()
     rows = []
-    for config, log in method_logs(args.sweeps, args.method, args.in_training):
+    for config, log in method_logs(
+        args.sweeps, args.method, IN_TRAINING if args.in_training else FINISHED
+    ):
         for column in args.columns:
             values = values_at(log, args.steps, column)
             rows.append([config["env_id"], config["seed"], column, *values])

@@ -93,12 +93,12 @@ def test_the_logs_of_a_method_are_its_finished_runs_with_a_log(tmp_path: Path):
     unfinished = finished_run(tmp_path, "sa_ppo_k1", 3, log_of([1], [0.5]))
     (unfinished / "DONE").unlink()
 
-    found = training_log_at.method_logs([str(tmp_path)], "sa_ppo_k1", in_training=False)
+    found = training_log_at.method_logs([str(tmp_path)], "sa_ppo_k1", training_log_at.FINISHED)
 
     assert [config["seed"] for config, _ in found] == [0, 1]
     for config, log in found:
         pd.testing.assert_frame_equal(log, logs[config["seed"]])
-    assert training_log_at.method_logs([str(tmp_path)], "lr_ppo_ku", in_training=False) == []
+    assert training_log_at.method_logs([str(tmp_path)], "lr_ppo_ku", training_log_at.FINISHED) == []
 
 
 # ----------------------------------------------------------------------------------------------
@@ -164,7 +164,7 @@ def test_agent_returns_are_per_method_and_seed_sorted_by_step_without_empty_rows
     finished_run(tmp_path, "sa_ppo_k1", 0, log_of([100], [0.4]))
     finished_run(tmp_path, "ppo", 0, log_of([100], [0.9]))
 
-    returns = plot_agent_returns.agent_returns([str(tmp_path)], ["ppo", "sa_ppo_k1"], False)
+    returns = plot_agent_returns.agent_returns([str(tmp_path)], ["ppo", "sa_ppo_k1"])
 
     assert list(returns) == ["ppo", "sa_ppo_k1"]  # the order given
     assert sorted(returns["sa_ppo_k1"]) == [0, 1]
@@ -177,10 +177,40 @@ def test_agent_returns_refuse_a_method_without_runs_and_a_seed_seen_twice(tmp_pa
     first, second = tmp_path / "a", tmp_path / "b"
     for sweep in (first, second):
         finished_run(sweep, "ppo", 0, log_of([100], [0.9]))
-    with pytest.raises(ValueError, match="no complete run of method 'sa_ppo_k1'"):
-        plot_agent_returns.agent_returns([str(first)], ["ppo", "sa_ppo_k1"], False)
+    with pytest.raises(ValueError, match="no run of method 'sa_ppo_k1' with a training log"):
+        plot_agent_returns.agent_returns([str(first)], ["ppo", "sa_ppo_k1"])
     with pytest.raises(ValueError, match="two runs of ppo with seed 0"):
-        plot_agent_returns.agent_returns([str(first), str(second)], ["ppo"], False)
+        plot_agent_returns.agent_returns([str(first), str(second)], ["ppo"])
+
+
+def test_agent_returns_read_runs_whatever_their_state(tmp_path: Path, monkeypatch):
+    # a finished method beside one with a run trained but not evaluated and two in training:
+    # one whose checkpoint holds a log (stood in for: a JAX checkpoint takes a training to make)
+    # and one without a checkpoint yet
+    finished_run(tmp_path, "ppo", 0, log_of([100], [0.9]))
+    trained = finished_run(tmp_path, "sa_ppo_k1", 0, log_of([100, 200], [0.1, 0.2]))
+    (trained / "DONE").unlink()
+    (trained / "TRAINED").write_text("")
+    in_training = {}
+    for seed in (1, 2):
+        in_training[seed] = finished_run(tmp_path, "sa_ppo_k1", seed)
+        for marker in ("DONE", "evaluation.json"):
+            (in_training[seed] / marker).unlink()
+    real = training_log_at.training_log_csv
+
+    def with_a_checkpoint_log(run):  # noqa: ANN001, ANN202
+        if run.path == in_training[1]:
+            return log_of([100], [0.7]).to_csv(index=False)
+        return real(run)
+
+    monkeypatch.setattr(training_log_at, "training_log_csv", with_a_checkpoint_log)
+
+    returns = plot_agent_returns.agent_returns([str(tmp_path)], ["ppo", "sa_ppo_k1"])
+
+    assert sorted(returns["ppo"]) == [0]
+    assert sorted(returns["sa_ppo_k1"]) == [0, 1]  # seed 2 has no log yet
+    assert returns["sa_ppo_k1"][0][RETURN].tolist() == [0.1, 0.2]
+    assert returns["sa_ppo_k1"][1][RETURN].tolist() == [0.7]
 
 
 class FigureKept:
