@@ -15,6 +15,7 @@ from lrpg.experiments.rundir import (
     RunDir,
     atomic_save,
     atomic_write_text,
+    cpu_from_cpuinfo,
     diff_keys,
 )
 
@@ -59,6 +60,38 @@ def test_markers_name_the_machine_the_run_ran_on(tmp_path: Path):
     assert isinstance(machine["cpu"], str) and machine["cpu"]
     assert machine["cores"] == os.cpu_count() and machine["numpy"] == np.__version__
     assert payload["device"] == "cpu"  # the caller's information is kept beside it
+
+
+# two processors of one machine, as /proc/cpuinfo lists them (abridged)
+CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 26
+model\t\t: 2
+model name\t: AMD EPYC
+stepping\t: 1
+flags\t\t: fpu sse2 ssse3 fma sse4_1 sse4_2 avx2 avx512f avx512bw avx_vnni avx sha_ni
+
+processor\t: 1
+vendor_id\t: GenuineIntel
+model name\t: another CPU
+"""
+
+
+def test_the_cpu_is_named_with_its_generation_and_vector_instruction_sets():
+    """Two AMD EPYC generations both read "AMD EPYC": the family, model and vector flags
+    tell them apart (the flags that decide the float kernels, sorted; the others left out)."""
+    assert cpu_from_cpuinfo(CPUINFO) == {
+        "cpu": "AMD EPYC",
+        "cpu_id": "AuthenticAMD family 26 model 2 stepping 1",
+        "cpu_vector_flags": ["avx", "avx2", "avx512bw", "avx512f", "avx_vnni", "fma"]
+        + ["sse4_1", "sse4_2"],
+    }
+    older = CPUINFO.replace("cpu family\t: 26", "cpu family\t: 25").replace(" avx512f avx512bw", "")
+    assert cpu_from_cpuinfo(older)["cpu_id"] == "AuthenticAMD family 25 model 2 stepping 1"
+    assert "avx512f" not in cpu_from_cpuinfo(older)["cpu_vector_flags"]
+    # a text without those fields (another kernel's format) gives only what it has
+    assert cpu_from_cpuinfo("model name\t: some CPU\n") == {"cpu": "some CPU"}
+    assert cpu_from_cpuinfo("") == {}
 
 
 def test_partial_run_is_archived_not_deleted(tmp_path: Path):

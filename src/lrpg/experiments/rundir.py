@@ -158,26 +158,61 @@ def config_record(config: RunConfig | Mapping[str, Any]) -> dict[str, Any]:
     return config.as_dict() if isinstance(config, RunConfig) else dict(config)
 
 
+VECTOR_FLAG_PREFIXES = ("sse4", "avx", "fma", "amx")
+"""The ``/proc/cpuinfo`` flags a machine record keeps: the vector instruction sets, which
+decide the float kernels that XLA and torch compile for a CPU."""
+
+
+def cpu_from_cpuinfo(text: str) -> dict[str, Any]:
+    """The first processor of a ``/proc/cpuinfo`` text: ``cpu`` (its ``model name``), ``cpu_id``
+    (vendor, family, model and stepping) and ``cpu_vector_flags`` (its flags that start with
+    one of :data:`VECTOR_FLAG_PREFIXES`, sorted); a field the text lacks is left out.
+
+    A model name alone can hide a change of instruction set: two generations of AMD EPYC
+    both read ``AMD EPYC`` in the project's VMs and train different bits from one checkpoint.
+    """
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip():
+            break  # the first processor's block ends at its blank line
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    cpu: dict[str, Any] = {}
+    if "model name" in fields:
+        cpu["cpu"] = fields["model name"]
+    parts = (
+        ("", "vendor_id"),
+        ("family ", "cpu family"),
+        ("model ", "model"),
+        ("stepping ", "stepping"),
+    )
+    named = [f"{label}{fields[key]}" for label, key in parts if key in fields]
+    if named:
+        cpu["cpu_id"] = " ".join(named)
+    if "flags" in fields:
+        flags = fields["flags"].split()
+        cpu["cpu_vector_flags"] = sorted(f for f in flags if f.startswith(VECTOR_FLAG_PREFIXES))
+    return cpu
+
+
 def machine_description() -> dict[str, Any]:
-    """What a run ran on, for its markers: the CPU model (``/proc/cpuinfo``'s ``model name``,
-    else :func:`platform.processor`), the logical cores, the OS and Python, and the versions of
-    the numerical packages already imported (torch, numpy, jax; none is imported for this)."""
+    """What a run ran on, for its markers: the CPU (:func:`cpu_from_cpuinfo` of
+    ``/proc/cpuinfo``: model name, family and model, vector instruction sets; else
+    :func:`platform.processor`), the logical cores, the OS and Python, and the versions of the
+    numerical packages already imported (torch, numpy, jax; none is imported for this)."""
     import platform
     import sys
 
-    cpu = platform.processor() or platform.machine()
+    cpu: dict[str, Any] = {"cpu": platform.processor() or platform.machine()}
     with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+        cpu.update(cpu_from_cpuinfo(Path("/proc/cpuinfo").read_text()))
     packages = {
         name: str(getattr(sys.modules[name], "__version__", "unknown"))
         for name in ("torch", "numpy", "jax")
         if name in sys.modules
     }
     return {
-        "cpu": cpu,
+        **cpu,
         "cores": os.cpu_count(),
         "platform": platform.platform(),
         "python": platform.python_version(),
