@@ -78,8 +78,8 @@ model name\t: another CPU
 
 
 def test_the_cpu_is_named_with_its_generation_and_vector_instruction_sets():
-    """Two AMD EPYC generations both read "AMD EPYC": the family, model and vector flags
-    tell them apart (the flags that decide the float kernels, sorted; the others left out)."""
+    """Two CPU generations can both read "AMD EPYC": the family, model and vector flags tell
+    them apart (the flags that decide the float kernels, sorted; the others left out)."""
     assert cpu_from_cpuinfo(CPUINFO) == {
         "cpu": "AMD EPYC",
         "cpu_id": "AuthenticAMD family 26 model 2 stepping 1",

@@ -168,8 +168,9 @@ def cpu_from_cpuinfo(text: str) -> dict[str, Any]:
     (vendor, family, model and stepping) and ``cpu_vector_flags`` (its flags that start with
     one of :data:`VECTOR_FLAG_PREFIXES`, sorted); a field the text lacks is left out.
 
-    A model name alone can hide a change of instruction set: two generations of AMD EPYC
-    both read ``AMD EPYC`` in the project's VMs and train different bits from one checkpoint.
+    A model name alone can hide a change of instruction set: two of the project's VMs both
+    read ``AMD EPYC`` and trained different bits from one checkpoint (docs/design-notes.md,
+    "Markers name the machine").
     """
     fields: dict[str, str] = {}
     for line in text.splitlines():
