@@ -9,13 +9,15 @@ agents' scores with its 95% bootstrap interval, from the ``summary.csv`` files t
         --mark 2000896 "robustness term starts"
 
 Writes ``<out>/over_training.png``. A method is named by its folder (``ppo``, ``lr_ppo_ku``)
-and shown by the paper's name for it. Nothing is scored here: the plot is of committed data.
+and shown by the paper's name for it; ``--label FOLDER LABEL`` names a folder's line otherwise
+(two folders of one method, such as ``sa_ppo_k1`` and ``sa_ppo_k1_authors``, trained with
+different options). Nothing is scored here: the plot is of committed data.
 """
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -73,19 +75,53 @@ def draw_marks(ax: Any, marks: Sequence[tuple[int, str]]) -> None:
         ax.axvline(step, color="0.4", ls="--", lw=1, label=label)
 
 
+def labels_of(pairs: Sequence[Sequence[str]]) -> dict[str, str]:
+    """The (folder, label) pairs given with ``--label`` as a mapping.
+
+    :raises ValueError: when a folder is given two labels.
+    """
+    labels: dict[str, str] = {}
+    for folder, label in pairs:
+        if folder in labels:
+            raise ValueError(f"--label names the folder {folder!r} twice")
+        labels[folder] = label
+    return labels
+
+
+def line_labels(summaries: Mapping[str, pd.DataFrame], labels: Mapping[str, str]) -> list[str]:
+    """Each summary's name in the legend, in ``summaries``' order: ``labels[folder]`` where
+    given, else the paper's name of the method the folder is named after.
+
+    :raises ValueError: when ``labels`` names a folder that is not among ``summaries`` (a typo
+        would otherwise leave the line named by its folder without a word) or two lines would
+        share a name.
+    """
+    unknown = sorted(set(labels) - set(summaries))
+    if unknown:
+        raise ValueError(f"--label names {unknown}, not among the folders {list(summaries)}")
+    names = [labels.get(folder, method_label(folder)) for folder in summaries]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"two lines would be named {repeated}: name one with --label")
+    return names
+
+
 def plot(
     summaries: dict[str, pd.DataFrame],
     title: str,
     out: Path,
     marks: Sequence[tuple[int, str]] = (),
+    labels: Mapping[str, str] | None = None,
 ) -> Path:
-    """A grid of panels, one per condition (in the first summary's order), a line per method;
-    each of ``marks`` (step, label) a dashed vertical line in every panel."""
+    """A grid of panels, one per condition (in the first summary's order), a line per method
+    (named by :func:`line_labels` from ``labels``); each of ``marks`` (step, label) a dashed
+    vertical line in every panel."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    names = line_labels(summaries, labels or {})
     conditions = list(dict.fromkeys(next(iter(summaries.values()))["condition"]))
     cols = 3
     rows = -(-len(conditions) // cols)
@@ -94,13 +130,13 @@ def plot(
     )
     flat = axes.ravel()
     for ax, condition in zip(flat[: len(conditions)], conditions, strict=True):
-        for i, (method, summary) in enumerate(summaries.items()):
+        for i, (name, summary) in enumerate(zip(names, summaries.values(), strict=True)):
             group = summary[summary["condition"] == condition].sort_values("num_timesteps")
             if group.empty:
                 continue
             color = f"C{i % 10}"
             steps = group["num_timesteps"]
-            ax.plot(steps, group["median"], "o-", ms=3, color=color, label=method_label(method))
+            ax.plot(steps, group["median"], "o-", ms=3, color=color, label=name)
             ax.fill_between(
                 steps, group["median_low"], group["median_high"], color=color, alpha=0.2
             )
@@ -122,9 +158,21 @@ def main() -> int:
     parser.add_argument("folders", nargs="+", type=Path, help="one folder per method")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--title", default="scores along training")
+    parser.add_argument(
+        "--label",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("FOLDER", "LABEL"),
+        help="name the line of the folder named FOLDER LABEL in the legend (repeatable)",
+    )
     add_mark_argument(parser)
     args = parser.parse_args()
-    path = plot(read_summaries(args.folders), args.title, args.out, marks_of(args))
+    try:
+        summaries = read_summaries(args.folders)
+        path = plot(summaries, args.title, args.out, marks_of(args), labels_of(args.label))
+    except ValueError as error:
+        raise SystemExit(str(error)) from error
     print(path)
     return 0
 

@@ -319,6 +319,32 @@ def test_the_over_training_plot_has_a_panel_per_condition_and_a_line_per_method(
     assert [label for label, _ in lines_of(axes[3])] == ["PPO", "warm-up ends"]
 
 
+def test_a_line_is_named_by_its_label_else_by_the_method_its_folder_is_named_after(
+    tmp_path: Path, monkeypatch, kept: FigureKept
+):
+    monkeypatch.setattr(plot_over_training, "save_figure", kept)
+    summaries = {
+        name: summary_frame(["clean"], [10], 0.5)
+        for name in ("ppo", "sa_ppo_k1", "sa_ppo_k1_authors")
+    }
+    labels = plot_over_training.labels_of([["sa_ppo_k1_authors", "SA-PPO (authors' term)"]])
+
+    plot_over_training.plot(summaries, "t", tmp_path, labels=labels)
+
+    names = [label for label, _ in lines_of(kept.figure.axes[0])]
+    assert names == ["PPO", "SA-PPO(kappa=1)", "SA-PPO (authors' term)"]
+
+
+def test_labels_refuse_an_unknown_folder_a_folder_named_twice_and_a_shared_name():
+    summaries = {name: summary_frame(["clean"], [10], 0.5) for name in ("ppo", "sa_ppo_k1")}
+    with pytest.raises(ValueError, match=r"--label names \['ppo_x'\], not among the folders"):
+        plot_over_training.line_labels(summaries, {"ppo_x": "PPO"})
+    with pytest.raises(ValueError, match="names the folder 'ppo' twice"):
+        plot_over_training.labels_of([["ppo", "a"], ["ppo", "b"]])
+    with pytest.raises(ValueError, match=r"two lines would be named \['PPO'\]"):
+        plot_over_training.line_labels(summaries, {"sa_ppo_k1": "PPO"})
+
+
 def test_marks_are_read_as_step_and_label_pairs():
     import argparse
 
