@@ -93,7 +93,7 @@ def line_labels(summaries: Mapping[str, pd.DataFrame], labels: Mapping[str, str]
     given, else the paper's name of the method the folder is named after.
 
     :raises ValueError: when ``labels`` names a folder that is not among ``summaries`` (a typo
-        would otherwise leave the line named by its folder without a word) or two lines would
+        would otherwise leave the line named by its folder without notice) or two lines would
         share a name.
     """
     unknown = sorted(set(labels) - set(summaries))
@@ -164,7 +164,7 @@ def main() -> int:
         action="append",
         default=[],
         metavar=("FOLDER", "LABEL"),
-        help="name the line of the folder named FOLDER LABEL in the legend (repeatable)",
+        help="in the legend, call the line of the folder named FOLDER LABEL (repeatable)",
     )
     add_mark_argument(parser)
     args = parser.parse_args()
