@@ -7,6 +7,16 @@ task and leaving another's::
         --mark 2000896 "robustness term starts" \\
         --out results/table1-lavagap-ppo-paper-6m-over-training
 
+``--panel SWEEP METHOD TITLE`` (repeatable) adds a panel of one method's runs under one sweep,
+titled TITLE, after those of ``--methods``: for one method trained in two sweeps with different
+options, such as SA-PPO's KL term and the authors' term::
+
+    .venv/bin/python benchmarks/plot_agent_returns.py results/table1-lavagap-ppo-paper-6m \\
+        --methods sa_ppo_k1 \\
+        --panel results/table1-lavagap-ppo-paper-6m-sappo-authors-loss sa_ppo_k1 \\
+            "SA-PPO(kappa=1), authors' term" \\
+        --out results/table1-lavagap-ppo-paper-6m-over-training
+
 Writes ``<out>/agent_returns.png``. The values are each run's logged ``rollout/ep_rew_mean``
 (the mean return of its last 100 training episodes, with the training disturbance that the
 method trains under), from ``progress.csv`` once the run is trained, and for a JAX run still in
@@ -62,6 +72,35 @@ def agent_returns(
     return found
 
 
+def panel_returns(
+    sweeps: Sequence[str],
+    methods: Sequence[str],
+    panels: Sequence[Sequence[str]] = (),
+) -> dict[str, dict[int, pd.DataFrame]]:
+    """What :func:`plot` draws, keyed by each panel's title: one panel per method of
+    ``methods`` under ``sweeps`` (titled by the paper's name for it), then one per
+    ``(sweep, method, title)`` of ``panels``.
+
+    :raises ValueError: as :func:`agent_returns`; when no panel is asked for, ``methods``
+        come without ``sweeps``, or two panels share a title.
+    """
+    if methods and not sweeps:
+        raise ValueError("--methods needs the sweep folder(s) to read them from")
+    if not methods and not panels:
+        raise ValueError("nothing to plot: give --methods with sweep folders, or --panel")
+    titled = []
+    if methods:
+        found = agent_returns(sweeps, methods)
+        titled = [(method_label(method), found[method]) for method in methods]
+    for sweep, method, title in panels:
+        titled.append((title, agent_returns([sweep], [method])[method]))
+    titles = [title for title, _ in titled]
+    repeated = sorted({title for title in titles if titles.count(title) > 1})
+    if repeated:
+        raise ValueError(f"two panels would be titled {repeated}: give a --panel another title")
+    return dict(titled)
+
+
 def plot(
     returns: dict[str, dict[int, pd.DataFrame]],
     out: Path,
@@ -69,8 +108,9 @@ def plot(
     from_step: int = 0,
     marks: Sequence[tuple[int, str]] = (),
 ) -> Path:
-    """One panel per method, a line per agent (labelled by seed) from ``from_step`` on; each
-    of ``marks`` (step, label) a dashed vertical line in every panel."""
+    """One panel per entry of ``returns`` (titled by its key, as :func:`panel_returns` gives
+    them), a line per agent (labelled by seed) from ``from_step`` on; each of ``marks`` (step,
+    label) a dashed vertical line in every panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -79,14 +119,14 @@ def plot(
     fig, axes = plt.subplots(
         1, len(returns), figsize=(5 * len(returns), 3.5), sharey=True, squeeze=False
     )
-    for ax, (method, seeds) in zip(axes[0], returns.items(), strict=True):
+    for ax, (panel, seeds) in zip(axes[0], returns.items(), strict=True):
         for i, (seed, curve) in enumerate(sorted(seeds.items())):
             shown = curve[curve[STEP_COLUMN] >= from_step]
             ax.plot(
                 shown[STEP_COLUMN], shown[RETURN_COLUMN], lw=1, color=f"C{i % 10}", label=f"s{seed}"
             )
         draw_marks(ax, marks)
-        ax.set_title(method_label(method))
+        ax.set_title(panel)
         ax.set_xlabel("training timesteps")
     axes[0][0].set_ylabel("training return (last 100 episodes)")
     axes[0][-1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1))
@@ -96,15 +136,23 @@ def plot(
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("sweeps", nargs="+", help="the sweep folder(s) of one environment")
-    parser.add_argument("--methods", nargs="+", required=True, help="e.g. sa_ppo_k1 ppo")
+    parser.add_argument("sweeps", nargs="*", help="the sweep folder(s) of one environment")
+    parser.add_argument("--methods", nargs="+", default=[], help="e.g. sa_ppo_k1 ppo")
+    parser.add_argument(
+        "--panel",
+        nargs=3,
+        action="append",
+        default=[],
+        metavar=("SWEEP", "METHOD", "TITLE"),
+        help="a panel of METHOD's runs under SWEEP, titled TITLE, after --methods' (repeatable)",
+    )
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--title", default="training return per agent")
     parser.add_argument("--from-step", type=int, default=0, help="start the x axis here")
     add_mark_argument(parser)
     args = parser.parse_args()
     try:
-        returns = agent_returns(args.sweeps, args.methods)
+        returns = panel_returns(args.sweeps, args.methods, args.panel)
     except ValueError as error:
         raise SystemExit(str(error)) from error
     print(plot(returns, args.out, args.title, args.from_step, marks_of(args)))

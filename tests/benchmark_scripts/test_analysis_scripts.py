@@ -213,6 +213,38 @@ def test_agent_returns_read_runs_whatever_their_state(tmp_path: Path, monkeypatc
     assert returns["sa_ppo_k1"][1][RETURN].tolist() == [0.7]
 
 
+def test_panels_are_the_methods_by_their_names_then_each_panel_by_its_title(tmp_path: Path):
+    kl, authors = tmp_path / "kl", tmp_path / "authors"
+    finished_run(kl, "ppo", 0, log_of([100], [0.9]))
+    finished_run(kl, "sa_ppo_k1", 0, log_of([100], [0.5]))
+    finished_run(authors, "sa_ppo_k1", 0, log_of([100, 200], [0.1, 0.2]))
+
+    returns = plot_agent_returns.panel_returns(
+        [str(kl)], ["ppo", "sa_ppo_k1"], [(str(authors), "sa_ppo_k1", "authors' term")]
+    )
+
+    assert list(returns) == ["PPO", "SA-PPO(kappa=1)", "authors' term"]
+    assert returns["SA-PPO(kappa=1)"][0][RETURN].tolist() == [0.5]  # the KL sweep's run
+    assert returns["authors' term"][0][RETURN].tolist() == [0.1, 0.2]  # the other sweep's
+    # a panel alone, without --methods
+    alone = plot_agent_returns.panel_returns([], [], [(str(kl), "ppo", "p")])
+    assert list(alone) == ["p"]
+
+
+def test_panels_refuse_nothing_asked_methods_without_sweeps_and_a_shared_title(tmp_path: Path):
+    finished_run(tmp_path, "sa_ppo_k1", 0, log_of([100], [0.5]))
+    with pytest.raises(ValueError, match="nothing to plot"):
+        plot_agent_returns.panel_returns([], [], [])
+    with pytest.raises(ValueError, match="--methods needs the sweep folder"):
+        plot_agent_returns.panel_returns([], ["sa_ppo_k1"], [])
+    with pytest.raises(ValueError, match=r"two panels would be titled \['SA-PPO\(kappa=1\)'\]"):
+        plot_agent_returns.panel_returns(
+            [str(tmp_path)], ["sa_ppo_k1"], [(str(tmp_path), "sa_ppo_k1", "SA-PPO(kappa=1)")]
+        )
+    with pytest.raises(ValueError, match="no run of method 'ppo'"):  # a panel's own sweep
+        plot_agent_returns.panel_returns([], [], [(str(tmp_path), "ppo", "p")])
+
+
 class FigureKept:
     """Stands in for ``save_figure``: keeps the figure to look at instead of writing it."""
 
@@ -240,13 +272,13 @@ def lines_of(ax) -> list[tuple[str, list[float]]]:
     return [(line.get_label(), list(line.get_xdata())) for line in ax.get_lines()]
 
 
-def test_the_agent_returns_plot_has_a_panel_per_method_and_a_line_per_agent(
+def test_the_agent_returns_plot_has_a_panel_per_entry_and_a_line_per_agent(
     tmp_path: Path, monkeypatch, kept: FigureKept
 ):
     monkeypatch.setattr(plot_agent_returns, "save_figure", kept)
     returns = {
-        "ppo": {0: log_of([100, 200], [0.1, 0.2])[[STEP, RETURN]]},
-        "sa_ppo_k1": {
+        "PPO": {0: log_of([100, 200], [0.1, 0.2])[[STEP, RETURN]]},
+        "authors' term": {
             2: log_of([100, 200, 300], [0.1, 0.2, 0.3])[[STEP, RETURN]],
             0: log_of([100, 300], [0.5, 0.6])[[STEP, RETURN]],
         },
@@ -255,8 +287,9 @@ def test_the_agent_returns_plot_has_a_panel_per_method_and_a_line_per_agent(
     path = plot_agent_returns.plot(returns, tmp_path, "t", from_step=200, marks=[(250, "m")])
 
     assert path == tmp_path / "agent_returns.png"
+    assert kept.figure.get_suptitle() == "t"  # the figure's title, not the last panel's
     first, second = kept.figure.axes
-    assert first.get_title() == "PPO" and second.get_title() == "SA-PPO(kappa=1)"
+    assert first.get_title() == "PPO" and second.get_title() == "authors' term"
     assert lines_of(first)[0] == ("s0", [200])
     # one line per seed in seed order, only the steps from from_step on, then the mark
     assert lines_of(second)[:2] == [("s0", [300]), ("s2", [200, 300])]
