@@ -82,10 +82,13 @@ def panel_returns(
     ``(sweep, method, title)`` of ``panels``.
 
     :raises ValueError: as :func:`agent_returns`; when no panel is asked for, ``methods``
-        come without ``sweeps``, or two panels share a title.
+        come without ``sweeps`` or ``sweeps`` without ``methods`` (a ``--panel`` names its
+        own), or two panels share a title.
     """
     if methods and not sweeps:
         raise ValueError("--methods needs the sweep folder(s) to read them from")
+    if sweeps and not methods:
+        raise ValueError(f"sweep folders {list(sweeps)} without --methods to read from them")
     if not methods and not panels:
         raise ValueError("nothing to plot: give --methods with sweep folders, or --panel")
     titled = []

@@ -231,12 +231,14 @@ def test_panels_are_the_methods_by_their_names_then_each_panel_by_its_title(tmp_
     assert list(alone) == ["p"]
 
 
-def test_panels_refuse_nothing_asked_methods_without_sweeps_and_a_shared_title(tmp_path: Path):
+def test_panels_refuse_nothing_asked_methods_or_sweeps_alone_and_a_shared_title(tmp_path: Path):
     finished_run(tmp_path, "sa_ppo_k1", 0, log_of([100], [0.5]))
     with pytest.raises(ValueError, match="nothing to plot"):
         plot_agent_returns.panel_returns([], [], [])
     with pytest.raises(ValueError, match="--methods needs the sweep folder"):
         plot_agent_returns.panel_returns([], ["sa_ppo_k1"], [])
+    with pytest.raises(ValueError, match="without --methods"):  # a panel's sweep is its own
+        plot_agent_returns.panel_returns([str(tmp_path)], [], [(str(tmp_path), "sa_ppo_k1", "t")])
     with pytest.raises(ValueError, match=r"two panels would be titled \['SA-PPO\(kappa=1\)'\]"):
         plot_agent_returns.panel_returns(
             [str(tmp_path)], ["sa_ppo_k1"], [(str(tmp_path), "sa_ppo_k1", "SA-PPO(kappa=1)")]
