@@ -34,7 +34,7 @@ from pathlib import Path
 import pandas as pd
 
 # sibling scripts: benchmarks/ is on sys.path when this file is run as a script
-from plot_over_training import add_mark_argument, draw_marks, marks_of
+from plot_over_training import add_mark_argument, draw_marks, marks_of, repeated_names
 from training_log_at import FINISHED, IN_TRAINING, STEP_COLUMN, method_logs
 
 from lrpg.experiments.curves import method_label
@@ -98,7 +98,7 @@ def panel_returns(
     for sweep, method, title in panels:
         titled.append((title, agent_returns([sweep], [method])[method]))
     titles = [title for title, _ in titled]
-    repeated = sorted({title for title in titles if titles.count(title) > 1})
+    repeated = repeated_names(titles)
     if repeated:
         raise ValueError(f"two panels would be titled {repeated}: give a --panel another title")
     return dict(titled)

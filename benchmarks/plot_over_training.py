@@ -88,6 +88,12 @@ def labels_of(pairs: Sequence[Sequence[str]]) -> dict[str, str]:
     return labels
 
 
+def repeated_names(names: Sequence[str]) -> list[str]:
+    """The names that occur more than once in ``names``, sorted: for refusing a plot in which
+    two lines or panels would carry one name (and so could not be told apart)."""
+    return sorted({name for name in names if names.count(name) > 1})
+
+
 def line_labels(summaries: Mapping[str, pd.DataFrame], labels: Mapping[str, str]) -> list[str]:
     """Each summary's name in the legend, in ``summaries``' order: ``labels[folder]`` where
     given, else the paper's name of the method the folder is named after.
@@ -100,7 +106,7 @@ def line_labels(summaries: Mapping[str, pd.DataFrame], labels: Mapping[str, str]
     if unknown:
         raise ValueError(f"--label names {unknown}, not among the folders {list(summaries)}")
     names = [labels.get(folder, method_label(folder)) for folder in summaries]
-    repeated = sorted({name for name in names if names.count(name) > 1})
+    repeated = repeated_names(names)
     if repeated:
         raise ValueError(f"two lines would be named {repeated}: name one with --label")
     return names

@@ -380,6 +380,12 @@ def test_labels_refuse_an_unknown_folder_a_folder_named_twice_and_a_shared_name(
         plot_over_training.line_labels(summaries, {"sa_ppo_k1": "PPO"})
 
 
+def test_repeated_names_are_those_occurring_more_than_once_each_named_once_and_sorted():
+    assert plot_over_training.repeated_names(["b", "a", "c", "b", "a", "b"]) == ["a", "b"]
+    assert plot_over_training.repeated_names(["PPO", "LR-PPO"]) == []
+    assert plot_over_training.repeated_names([]) == []
+
+
 def test_marks_are_read_as_step_and_label_pairs():
     import argparse
 
