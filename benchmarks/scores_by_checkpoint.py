@@ -6,7 +6,10 @@ a column per checkpoint, the median over the agents last), from the ``scores.csv
         results/table1-lavagap-ppo-paper-6m-over-training/sa_ppo_k0.1 --condition clean
 
 A checkpoint's column is headed by its update (``updates_done``; a finished run's, which has
-none, by its step count). Nothing is scored here: the table is of committed data.
+none, by its step count). With ``--medians`` it prints instead the cell's medians over the agents
+with their 95% intervals, a row per checkpoint and a column per condition, from ``summary.csv``
+(the tables of medians along training in results/README.md). Nothing is scored here: the tables
+are of committed data.
 """
 
 from __future__ import annotations
@@ -52,14 +55,54 @@ def scores_by_checkpoint(scores: pd.DataFrame, condition: str) -> pd.DataFrame:
     return table
 
 
+def steps_label(num_timesteps: int) -> str:
+    """A step count as the tables write it: ``573k`` below a million, ``2.11M`` from it."""
+    if num_timesteps < 1_000_000:
+        return f"{num_timesteps / 1000:.0f}k"
+    return f"{num_timesteps / 1_000_000:.2f}M"
+
+
+def medians_by_checkpoint(summary: pd.DataFrame, scores: pd.DataFrame) -> pd.DataFrame:
+    """Checkpoints (in step order) by conditions (in ``summary``'s order), each entry the median
+    over the agents and its 95% interval as text, ``0.84 [0.78, 0.95]``.
+
+    A row is headed by its steps and update, ``2.11M (1030)``, or ``6.00M (end)`` for the
+    finished runs (no ``updates_done`` in ``scores``).
+
+    :raises ValueError: when ``summary`` names a commit that ``scores`` lacks (the two files are
+        not one folder's).
+    """
+    updates = scores.groupby("commit")["updates_done"].first()
+    missing = sorted(set(summary["commit"]) - set(updates.index))
+    if missing:
+        raise ValueError(f"summary.csv names commits that scores.csv lacks: {missing}")
+    from lrpg.experiments.paper import condition_label
+
+    rows: dict[str, dict[str, str]] = {}
+    for (step, commit), group in summary.sort_values("num_timesteps", kind="stable").groupby(
+        ["num_timesteps", "commit"], sort=False
+    ):
+        update = updates[commit]
+        label = f"{steps_label(int(step))} ({'end' if pd.isna(update) else int(update)})"
+        rows[label] = {
+            condition_label(row.condition): (
+                f"{row.median:.2f} [{row.median_low:.2f}, {row.median_high:.2f}]"
+            )
+            for row in group.itertuples()
+        }
+    return pd.DataFrame.from_dict(rows, orient="index")
+
+
 def markdown(table: pd.DataFrame, label: str) -> str:
-    """``table`` as a markdown table with two decimals, ``label`` heading its first column."""
+    """``table`` as a markdown table, numbers with two decimals (text as it is), ``label``
+    heading its first column."""
     lines = [
         "| " + " | ".join([label, *map(str, table.columns)]) + " |",
         "|" + "---|" * (len(table.columns) + 1),
     ]
     for name, row in table.iterrows():
-        lines.append("| " + " | ".join([str(name), *(f"{v:.2f}" for v in row)]) + " |")
+        cells = (v if isinstance(v, str) else f"{v:.2f}" for v in row)
+        lines.append("| " + " | ".join([str(name), *cells]) + " |")
     return "\n".join(lines)
 
 
@@ -67,16 +110,28 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("folder", type=Path, help="a folder robustness_over_training.py wrote")
     parser.add_argument("--condition", default="clean", help="e.g. clean, T1, T_adv_2")
+    parser.add_argument(
+        "--medians",
+        action="store_true",
+        help="print the medians over the agents [95%% interval] per checkpoint and condition",
+    )
     args = parser.parse_args()
-    path = args.folder / "scores.csv"
-    if not path.exists():
-        raise SystemExit(f"{args.folder} holds no scores.csv (run robustness_over_training.py)")
-    scores = pd.read_csv(path, dtype=SCORE_DTYPES, float_precision="round_trip")
+    names = ("scores.csv", "summary.csv") if args.medians else ("scores.csv",)
+    for name in names:
+        if not (args.folder / name).exists():
+            raise SystemExit(f"{args.folder} holds no {name} (run robustness_over_training.py)")
+    scores = pd.read_csv(
+        args.folder / "scores.csv", dtype=SCORE_DTYPES, float_precision="round_trip"
+    )
     try:
-        table = scores_by_checkpoint(scores, args.condition)
+        if args.medians:
+            summary = pd.read_csv(args.folder / "summary.csv", dtype={"commit": str})
+            print(markdown(medians_by_checkpoint(summary, scores), "steps (update)"))
+        else:
+            table = scores_by_checkpoint(scores, args.condition)
+            print(markdown(table, f"agent ({args.condition}) / update"))
     except ValueError as error:
         raise SystemExit(str(error)) from error
-    print(markdown(table, f"agent ({args.condition}) / update"))
     return 0
 
 

@@ -516,6 +516,39 @@ def test_scores_by_checkpoint_are_agents_by_updates_in_step_order_with_the_media
         scores_by_checkpoint.scores_by_checkpoint(pd.concat([scores, again]), "clean")
 
 
+def test_medians_by_checkpoint_are_a_row_per_checkpoint_in_step_order_headed_by_its_update():
+    summary_columns = ["num_timesteps", "commit", "condition", "median", "median_low"]
+    summary = pd.DataFrame(
+        [
+            # the finished runs first and the smaller step last: rows come out in step order
+            (6_000_640, "done", "clean", 0.63, 0.4, 0.78),
+            (6_000_640, "done", "T_adv_2", 0.0, 0.0, 0.014),
+            (573_440, "c280", "clean", 0.893, 0.551, 0.95),
+            (573_440, "c280", "T_adv_2", 0.04, 0.025, 0.0801),
+        ],
+        columns=[*summary_columns, "median_high"],
+    )
+    scores = pd.DataFrame(
+        {"commit": ["c280", "done"], "updates_done": pd.array([280, None], dtype="Int64")}
+    )
+
+    table = scores_by_checkpoint.medians_by_checkpoint(summary, scores)
+
+    assert scores_by_checkpoint.markdown(table, "steps (update)").splitlines() == [
+        "| steps (update) | ∅ | T_adv^2 |",
+        "|---|---|---|",
+        "| 573k (280) | 0.89 [0.55, 0.95] | 0.04 [0.03, 0.08] |",
+        "| 6.00M (end) | 0.63 [0.40, 0.78] | 0.00 [0.00, 0.01] |",
+    ]
+    assert [scores_by_checkpoint.steps_label(n) for n in (999_499, 1_000_000, 2_109_440)] == [
+        "999k",
+        "1.00M",
+        "2.11M",
+    ]
+    with pytest.raises(ValueError, match=r"names commits that scores.csv lacks: \['c280'\]"):
+        scores_by_checkpoint.medians_by_checkpoint(summary, scores.iloc[1:])
+
+
 # ----------------------------------------------------------------------------------------------
 # episode_outcomes.py, learning_onsets.py, lambda_summary.py, run_times.py
 # ----------------------------------------------------------------------------------------------
