@@ -22,6 +22,8 @@ import pandas as pd
 # a sibling script: benchmarks/ is on sys.path when this file is run as a script
 from robustness_over_training import SCORE_DTYPES
 
+from lrpg.experiments.paper import condition_label
+
 
 def scores_by_checkpoint(scores: pd.DataFrame, condition: str) -> pd.DataFrame:
     """Agents (``s<seed>``) by checkpoints (in step order) under ``condition``, and a last row,
@@ -70,20 +72,24 @@ def medians_by_checkpoint(summary: pd.DataFrame, scores: pd.DataFrame) -> pd.Dat
     finished runs (no ``updates_done`` in ``scores``).
 
     :raises ValueError: when ``summary`` names a commit that ``scores`` lacks (the two files are
-        not one folder's).
+        not one folder's); naming the commits, when one checkpoint was scored at two.
     """
     updates = scores.groupby("commit")["updates_done"].first()
     missing = sorted(set(summary["commit"]) - set(updates.index))
     if missing:
         raise ValueError(f"summary.csv names commits that scores.csv lacks: {missing}")
-    from lrpg.experiments.paper import condition_label
-
     rows: dict[str, dict[str, str]] = {}
     for (step, commit), group in summary.sort_values("num_timesteps", kind="stable").groupby(
         ["num_timesteps", "commit"], sort=False
     ):
         update = updates[commit]
         label = f"{steps_label(int(step))} ({'end' if pd.isna(update) else int(update)})"
+        if label in rows:  # a watcher's commit and a stop's of one update: one row, not two
+            raise ValueError(
+                f"checkpoint {label} was scored at more than one commit "
+                f"({', '.join(summary.loc[summary['num_timesteps'] == step, 'commit'].unique())})"
+                ": keep one in scores.csv"
+            )
         rows[label] = {
             condition_label(row.condition): (
                 f"{row.median:.2f} [{row.median_low:.2f}, {row.median_high:.2f}]"

@@ -547,6 +547,11 @@ def test_medians_by_checkpoint_are_a_row_per_checkpoint_in_step_order_headed_by_
     ]
     with pytest.raises(ValueError, match=r"names commits that scores.csv lacks: \['c280'\]"):
         scores_by_checkpoint.medians_by_checkpoint(summary, scores.iloc[1:])
+    # the same checkpoint at two commits would be one row written twice
+    again = summary[summary["commit"] == "c280"].assign(commit="c280b")
+    both = pd.concat([scores, scores.iloc[:1].assign(commit="c280b")])
+    with pytest.raises(ValueError, match=r"573k \(280\) was scored at more than one commit"):
+        scores_by_checkpoint.medians_by_checkpoint(pd.concat([summary, again]), both)
 
 
 # ----------------------------------------------------------------------------------------------
