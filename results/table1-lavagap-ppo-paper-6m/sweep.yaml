@@ -4,8 +4,7 @@ methods:
 - ppo
 - lr_ppo_ku
 - lr_ppo_kg
-- sa_ppo_k0.1
-- sa_ppo_k2
+- sa_ppo_k1
 overrides:
 - trainer=jax
 preset: paper
