@@ -43,13 +43,7 @@ def scores_by_checkpoint(scores: pd.DataFrame, condition: str) -> pd.DataFrame:
         .fillna("step " + chosen["num_timesteps"].astype(str))
     )
     chosen = chosen.assign(checkpoint=heading)
-    twice = chosen.groupby("checkpoint")["commit"].unique()
-    twice = twice[twice.map(len) > 1]
-    if len(twice):
-        raise ValueError(
-            f"checkpoint {twice.index[0]} was scored at more than one commit "
-            f"({', '.join(twice.iloc[0])}): keep one in scores.csv"
-        )
+    refuse_checkpoints_scored_twice(chosen["checkpoint"], chosen["commit"])
     table = chosen.pivot(index="seed", columns="checkpoint", values="score")
     table = table[list(dict.fromkeys(heading))]  # step order, not the headings' text order
     table.index = [f"s{seed}" for seed in table.index]
@@ -78,25 +72,47 @@ def medians_by_checkpoint(summary: pd.DataFrame, scores: pd.DataFrame) -> pd.Dat
     missing = sorted(set(summary["commit"]) - set(updates.index))
     if missing:
         raise ValueError(f"summary.csv names commits that scores.csv lacks: {missing}")
-    rows: dict[str, dict[str, str]] = {}
-    for (step, commit), group in summary.sort_values("num_timesteps", kind="stable").groupby(
-        ["num_timesteps", "commit"], sort=False
-    ):
+
+    def row_heading(step: int, commit: str) -> str:
         update = updates[commit]
-        label = f"{steps_label(int(step))} ({'end' if pd.isna(update) else int(update)})"
-        if label in rows:  # a watcher's commit and a stop's of one update: one row, not two
-            raise ValueError(
-                f"checkpoint {label} was scored at more than one commit "
-                f"({', '.join(summary.loc[summary['num_timesteps'] == step, 'commit'].unique())})"
-                ": keep one in scores.csv"
-            )
-        rows[label] = {
+        return f"{steps_label(int(step))} ({'end' if pd.isna(update) else int(update)})"
+
+    ordered = summary.sort_values("num_timesteps", kind="stable")
+    headings = pd.Series(
+        [
+            row_heading(*row)
+            for row in zip(ordered["num_timesteps"], ordered["commit"], strict=True)
+        ],
+        index=ordered.index,
+    )
+    # a watcher's commit and a stop's of one update would be one row written twice
+    refuse_checkpoints_scored_twice(headings, ordered["commit"])
+    rows = {
+        heading: {
             condition_label(row.condition): (
                 f"{row.median:.2f} [{row.median_low:.2f}, {row.median_high:.2f}]"
             )
             for row in group.itertuples()
         }
+        for heading, group in ordered.groupby(headings, sort=False)
+    }
     return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def refuse_checkpoints_scored_twice(checkpoints: pd.Series, commits: pd.Series) -> None:
+    """Refuse rows where one checkpoint (``checkpoints``, its heading per row) comes from more
+    than one commit (``commits``, per row): a watcher's commit and a stop's of the same update,
+    both scored, which a table would show twice or merge silently.
+
+    :raises ValueError: naming the first such checkpoint and its commits.
+    """
+    twice = commits.groupby(checkpoints, sort=False).unique()
+    twice = twice[twice.map(len) > 1]
+    if len(twice):
+        raise ValueError(
+            f"checkpoint {twice.index[0]} was scored at more than one commit "
+            f"({', '.join(twice.iloc[0])}): keep one in scores.csv"
+        )
 
 
 def markdown(table: pd.DataFrame, label: str) -> str:
